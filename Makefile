@@ -1,0 +1,31 @@
+# Two commands: `make run` reproduces the paper's comparison, `make test` runs the test suite.
+# Both create their own virtual environment (.venv) first. A CPU build of torch is installed before anything
+# else so that nothing pulls a multi-GB CUDA build; with a GPU, set TORCH_SPEC (e.g. TORCH_SPEC=torch).
+PYTHON ?= python3
+VENV ?= .venv
+TORCH_SPEC ?= torch==2.13.0
+BIN := $(VENV)/bin
+
+.PHONY: run test bench venv clean
+
+$(BIN)/activate:
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install -q "$(TORCH_SPEC)"
+
+$(VENV)/.installed: $(BIN)/activate pyproject.toml
+	$(BIN)/pip install -q -e ".[all]"
+	touch $@
+
+venv: $(VENV)/.installed
+
+run: venv
+	$(BIN)/uwmanip compare
+
+test: venv
+	$(BIN)/python -m pytest -q
+
+bench: venv
+	$(BIN)/python benchmarks/bench_speed.py
+
+clean:
+	rm -rf $(VENV) results

@@ -1,0 +1,11 @@
+"""The paper's controllers as policies: PID with gravity compensation, SMC, and TSMC with the disturbance
+observer. Each has SB3's ``predict`` and is built from an env's public design data with ``from_env``."""
+
+from baselines.controller import Controller, sig
+from baselines.pid import PID, PIDGains
+from baselines.smc import SMC, SMCGains
+from baselines.tsmc_dob import TSMCDOB, TSMCDOBGains
+
+__all__ = ["CONTROLLERS", "PID", "SMC", "TSMCDOB", "Controller", "PIDGains", "SMCGains", "TSMCDOBGains", "sig"]
+
+CONTROLLERS: dict[str, type[Controller]] = {"PID": PID, "SMC": SMC, "TSMC+DOB": TSMCDOB}

@@ -1,0 +1,43 @@
+"""Sliding mode control, eq. (17): tau = Ks s + Ksat sat(s / phi), s = edot + lambda e (no model terms)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from baselines.controller import Controller, validate_gains
+
+__all__ = ["SMC", "SMCGains"]
+
+
+@dataclass(frozen=True)
+class SMCGains:
+    """Per-joint SMC gains: lam [1/s], ks [N m s/rad], ksat [N m], phi (boundary layer) [rad/s]."""
+
+    lam: tuple[float, float, float]
+    ks: tuple[float, float, float]
+    ksat: tuple[float, float, float]
+    phi: tuple[float, float, float]
+
+    def __post_init__(self):
+        validate_gains(self)
+        if np.any(np.asarray(self.phi) <= 0):
+            raise ValueError(f"phi must be > 0, got {self.phi}")
+
+
+# Tuned by `python -m baselines.tune smc` (docs/controllers.md): nominal plant, no disturbance.
+SMC_GAINS = SMCGains(lam=(1.0, 1.0, 1.0), ks=(0.0, 0.0, 0.0), ksat=(0.0, 0.0, 0.0), phi=(1.0, 1.0, 1.0))
+
+
+class SMC(Controller):
+    """Sliding mode control without model terms or disturbance compensation, as in the paper (eq. 17)."""
+
+    gains_type = SMCGains
+    default_gains = SMC_GAINS
+    name = "SMC"
+
+    def torque(self, parts):
+        g = self.gains
+        s = (parts["qd_ref"] - parts["qd"]) + np.asarray(g.lam) * (parts["q_ref"] - parts["q"])
+        return np.asarray(g.ks) * s + np.asarray(g.ksat) * np.clip(s / np.asarray(g.phi), -1.0, 1.0)

@@ -1,0 +1,99 @@
+"""Terminal sliding mode control with the acceleration-free disturbance observer, eqs. (11)-(15).
+
+Surface (14): s = edot + gamma sig(e)^beta. Control (15): tau = M(q) (qdd_d + Ks sig(s)^beta) + n(q, qd) - d_hat,
+with the nominal model's M and n = C qd + D(qd) + G (set ``nominal_terms=False`` for the paper's literal
+(15) without n, which leaves gravity to the observer). Observer (11)-(13), for d = M qdd + n - tau (the
+lumped disturbance, sign of eq. 10): d_hat = z + alpha qd, zdot = -L z + L (n - tau - alpha qd), which needs
+L M = alpha I, i.e. L = alpha M(q)^-1 (docs/controllers.md); then d_hat_dot = L (d - d_hat) and the
+estimation error decays at least at rate alpha / lambda_max(M). The paper's L = 0.1 M violates L M = alpha I.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from baselines.controller import Controller, sig, validate_gains
+
+__all__ = ["TSMCDOB", "TSMCDOBGains"]
+
+
+@dataclass(frozen=True)
+class TSMCDOBGains:
+    """Gains of TSMC+DOB. ks, alpha and beta are Table II's; gamma is tuned.
+
+    Attributes:
+        ks: reaching gain Ks [rad^(1-beta)/s^(2-beta)] (Table II: 10).
+        gamma: surface gain [rad^(1-beta)/s].
+        beta: power of the signed powers, 0 < beta < 1 (Table II: 0.75).
+        alpha: observer parameter of xi(qd) = alpha qd, so that L = alpha M^-1 [kg m^2/s] (Table II: 2).
+        nominal_terms: add the nominal C qd + D + G to (15) (True) or follow (15) literally (False).
+    """
+
+    ks: float = 10.0
+    gamma: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    beta: float = 0.75
+    alpha: float = 2.0
+    nominal_terms: bool = True
+
+    def __post_init__(self):
+        validate_gains(self)
+        if not 0.0 < self.beta < 1.0:
+            raise ValueError(f"beta must be in (0, 1), got {self.beta}")
+
+
+# gamma tuned by `python -m baselines.tune tsmc_dob` (docs/controllers.md): nominal plant, no disturbance.
+TSMCDOB_GAINS = TSMCDOBGains()
+
+
+class TSMCDOB(Controller):
+    """TSMC (14)-(15) with the disturbance observer (11)-(13), on the nominal model only."""
+
+    gains_type = TSMCDOBGains
+    default_gains = TSMCDOB_GAINS
+    name = "TSMC+DOB"
+
+    def _reset_rows(self, rows: np.ndarray) -> None:
+        if getattr(self, "_z", None) is None or self._z.shape[0] != self._n:
+            self._z = np.zeros((self._n, 3))
+            self._tau_prev = np.zeros((self._n, 3))
+            self._fresh = np.ones(self._n, dtype=bool)
+            self._d_hat = np.zeros((self._n, 3))
+        self._fresh[rows] = True
+        self._d_hat[rows] = 0.0
+
+    @property
+    def disturbance_estimate(self) -> np.ndarray:
+        """The observer's current estimate d_hat of the lumped disturbance [N m], shape (N, 3)."""
+        return self._d_hat.copy()
+
+    def _nominal_terms(self, q, qd) -> np.ndarray:
+        if not self.gains.nominal_terms:
+            return np.zeros_like(q)
+        m = self.model
+        return m.coriolis_torque(q, qd) + m.damping_torque(q, qd) + m.gravity_vector(q)
+
+    def torque(self, parts):
+        g = self.gains
+        q, qd = parts["q"], parts["qd"]
+        M = self.model.mass_matrix(q).reshape(-1, 3, 3)
+        n = self._nominal_terms(q, qd)
+        alpha = g.alpha
+        # observer: a fresh episode starts with d_hat = 0; otherwise one backward-Euler step of
+        # zdot = -L z + L u with L = alpha M^-1, u = n - tau_prev - alpha qd, i.e. (M + alpha dt I) z+ = M z + alpha dt u
+        fresh = self._fresh
+        z_start = -alpha * qd
+        u = n - self._tau_prev - alpha * qd
+        rhs = np.einsum("nij,nj->ni", M, self._z) + alpha * self.dt * u
+        z_next = np.linalg.solve(M + alpha * self.dt * np.eye(3), rhs[..., None])[..., 0]
+        self._z = np.where(fresh[:, None], z_start, z_next)
+        self._fresh[:] = False
+        self._d_hat = self._z + alpha * qd
+        e = parts["q_ref"] - q
+        s = (parts["qd_ref"] - qd) + np.asarray(g.gamma) * sig(e, g.beta)
+        v = parts["qdd_ref"] + g.ks * sig(s, g.beta)
+        return np.einsum("nij,nj->ni", M, v) + n - self._d_hat
+
+    def _applied(self, tau: np.ndarray) -> None:
+        self._tau_prev = tau

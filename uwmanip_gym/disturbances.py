@@ -1,0 +1,189 @@
+"""Disturbances and model uncertainty: what makes an episode's true plant differ from the nominal model.
+
+A :class:`DisturbanceConfig` describes the laws; :func:`draw_episode` turns one seed into one realisation. Every
+random source has its own stream spawned from the episode's :class:`numpy.random.SeedSequence`:
+
+====================  ==========================================================================================
+stream                what it draws
+====================  ==========================================================================================
+``plant``             the true plant: link density (masses), Ca, Cd, Cf, linear damping, initial payload
+``payload``           whether, when and by how much the payload changes during the episode
+``current_mean``      the heading of the mean ocean current
+``current``           the Gauss-Markov fluctuation of the current (counter-based, drawn inside the kernel)
+``torque``            internal torque noise of the actuators (counter-based)
+``sensor``            measurement noise on q and qd (counter-based)
+``task``              the random start, goal or path of the randomised tasks (see tasks.py)
+====================  ==========================================================================================
+
+None of them ever sees an action, so two policies run on one seed meet identical disturbances.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from uwmanip_gym.params import ArmParams
+
+__all__ = ["DisturbanceConfig", "EpisodeDraw", "PROFILES", "draw_episode", "resolve_disturbance", "sample_plant"]
+
+STREAMS = ("plant", "payload", "current_mean", "task", "current", "torque", "sensor")
+
+
+def _pair(name: str, value) -> tuple[float, float]:
+    lo, hi = (float(v) for v in value)
+    if not (math.isfinite(lo) and math.isfinite(hi)) or lo > hi:
+        raise ValueError(f"DisturbanceConfig.{name} must be a finite (low, high) pair with low <= high, got {value}")
+    return lo, hi
+
+
+@dataclass(frozen=True)
+class DisturbanceConfig:
+    """Laws of the disturbances of an episode (SI units; 0 switches a source off).
+
+    Attributes:
+        current_speed: speed of the mean ocean current [m/s]; horizontal, with a heading uniform on [0, 2 pi).
+        current_std: stationary standard deviation of each horizontal component of the fluctuation [m/s].
+        current_vertical_std: stationary standard deviation of the vertical fluctuation [m/s].
+        current_time_constant: correlation time of the first-order Gauss-Markov fluctuation [s].
+        mass_uncertainty: relative half-width of the uniform draw of the link density (all link masses) [-].
+        hydro_uncertainty: relative half-width of the independent uniform draws of Ca, Cd, Cf and the linear
+            damping [-].
+        payload_range: (low, high) of the uniform draw of the payload at the start, added to the nominal [kg].
+        payload_change_probability: probability that the payload changes once during the episode [-].
+        payload_change_window: (low, high) of the uniform draw of the time of that change [s].
+        payload_change_mass: (low, high) of the uniform draw of the mass added at the change (negative drops) [kg].
+        torque_noise_std: standard deviation of white actuator torque noise, held over a control period [N m].
+        q_noise_std: standard deviation of the position measurement noise [rad].
+        qd_noise_std: standard deviation of the velocity measurement noise [rad/s].
+    """
+
+    current_speed: float = 0.0
+    current_std: float = 0.0
+    current_vertical_std: float = 0.0
+    current_time_constant: float = 5.0
+    mass_uncertainty: float = 0.0
+    hydro_uncertainty: float = 0.0
+    payload_range: tuple[float, float] = (0.0, 0.0)
+    payload_change_probability: float = 0.0
+    payload_change_window: tuple[float, float] = (0.0, 0.0)
+    payload_change_mass: tuple[float, float] = (0.0, 0.0)
+    torque_noise_std: float = 0.0
+    q_noise_std: float = 0.0
+    qd_noise_std: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("payload_range", "payload_change_window", "payload_change_mass"):
+            object.__setattr__(self, name, _pair(name, getattr(self, name)))
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, tuple):
+                continue
+            if not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+                raise ValueError(f"DisturbanceConfig.{f.name} must be a finite number >= 0, got {v!r}")
+        if self.current_time_constant <= 0:
+            raise ValueError(f"current_time_constant must be > 0, got {self.current_time_constant}")
+        if self.mass_uncertainty >= 1 or self.hydro_uncertainty >= 1:
+            raise ValueError("mass_uncertainty and hydro_uncertainty are relative half-widths and must be < 1")
+        if self.payload_change_probability > 1:
+            raise ValueError(f"payload_change_probability must be in [0, 1], got {self.payload_change_probability}")
+        if self.payload_range[0] < 0:
+            raise ValueError(f"payload_range must be >= 0, got {self.payload_range}")
+
+    def scaled(self, factor: float) -> "DisturbanceConfig":
+        """The same laws with every magnitude (speeds, stds, uncertainties, payloads) multiplied by factor."""
+        if not (math.isfinite(factor) and factor >= 0):
+            raise ValueError(f"factor must be a finite number >= 0, got {factor}")
+        keep = {"current_time_constant", "payload_change_probability", "payload_change_window"}
+        changes = {}
+        for f in dataclasses.fields(self):
+            if f.name in keep:
+                continue
+            v = getattr(self, f.name)
+            changes[f.name] = tuple(factor * x for x in v) if isinstance(v, tuple) else factor * v
+        changes["mass_uncertainty"] = min(changes["mass_uncertainty"], 0.95)
+        changes["hydro_uncertainty"] = min(changes["hydro_uncertainty"], 0.95)
+        return dataclasses.replace(self, **changes)
+
+
+PROFILES: dict[str, DisturbanceConfig] = {
+    "none": DisturbanceConfig(),
+    # The paper's conditions, made explicit: a moderate current, model errors, a payload picked up during
+    # the task, actuator noise and sensor noise (the paper lists these but gives no magnitudes).
+    "paper": DisturbanceConfig(
+        current_speed=0.25, current_std=0.1, current_vertical_std=0.03, current_time_constant=5.0,
+        mass_uncertainty=0.1, hydro_uncertainty=0.25, payload_range=(0.0, 0.5),
+        payload_change_probability=1.0, payload_change_window=(1.0, 4.0), payload_change_mass=(0.3, 0.8),
+        torque_noise_std=0.3, q_noise_std=5e-4, qd_noise_std=0.01),
+    "rough": DisturbanceConfig(
+        current_speed=0.6, current_std=0.2, current_vertical_std=0.08, current_time_constant=3.0,
+        mass_uncertainty=0.25, hydro_uncertainty=0.5, payload_range=(0.0, 1.0),
+        payload_change_probability=1.0, payload_change_window=(0.5, 4.0), payload_change_mass=(0.5, 1.5),
+        torque_noise_std=1.0, q_noise_std=2e-3, qd_noise_std=0.05),
+}
+
+
+def resolve_disturbance(disturbance) -> DisturbanceConfig:
+    """A profile name or a DisturbanceConfig -> DisturbanceConfig (ValueError for anything else)."""
+    if isinstance(disturbance, DisturbanceConfig):
+        return disturbance
+    if isinstance(disturbance, str) and disturbance in PROFILES:
+        return PROFILES[disturbance]
+    raise ValueError(f"disturbance must be one of {sorted(PROFILES)} or a DisturbanceConfig, got {disturbance!r}")
+
+
+def sample_plant(params: ArmParams, config: DisturbanceConfig, rng: np.random.Generator) -> ArmParams:
+    """Draw the true plant of an episode around the nominal params (the geometry is known exactly)."""
+    def scale(delta: float) -> float:
+        return float(rng.uniform(1.0 - delta, 1.0 + delta))
+
+    # one draw per factor, always in the same order, so that a profile change does not shift other draws
+    density = scale(config.mass_uncertainty)
+    ca, cd, cf, lin = (scale(config.hydro_uncertainty) for _ in range(4))
+    payload = float(rng.uniform(*config.payload_range))
+    return dataclasses.replace(
+        params,
+        density=params.density * density,
+        added_mass_coefficient=params.added_mass_coefficient * ca,
+        drag_coefficient=params.drag_coefficient * cd,
+        skin_friction_coefficient=params.skin_friction_coefficient * cf,
+        linear_damping=params.linear_damping * lin,
+        payload_mass=params.payload_mass + payload,
+    )
+
+
+@dataclass(frozen=True)
+class EpisodeDraw:
+    """One realisation of the exogenous randomness of an episode."""
+
+    plant: ArmParams                  # true plant at the start
+    plant_after_event: ArmParams      # true plant after the payload change (== plant if none)
+    event_step: int                   # control step from which plant_after_event applies
+    mean_current: np.ndarray          # mean water velocity, world frame [m/s]
+    keys: np.ndarray                  # uint64 keys of the counter-based streams (current, torque, sensor)
+    task_rng: np.random.Generator     # stream for the task's own random draws
+
+
+def draw_episode(params: ArmParams, config: DisturbanceConfig, dt: float, seed_seq: np.random.SeedSequence,
+                 ) -> EpisodeDraw:
+    """Draw everything exogenous about one episode from its seed sequence (see the module docstring)."""
+    children = dict(zip(STREAMS, seed_seq.spawn(len(STREAMS))))
+    rng = {name: np.random.default_rng(children[name]) for name in ("plant", "payload", "current_mean", "task")}
+    plant = sample_plant(params, config, rng["plant"])
+    happens = rng["payload"].uniform() < config.payload_change_probability
+    t_event = rng["payload"].uniform(*config.payload_change_window)
+    added = rng["payload"].uniform(*config.payload_change_mass)
+    if happens and added != 0.0:
+        after = dataclasses.replace(plant, payload_mass=max(0.0, plant.payload_mass + added))
+        event_step = int(math.ceil(t_event / dt - 1e-9))
+    else:
+        after = plant
+        event_step = np.iinfo(np.int32).max
+    heading = rng["current_mean"].uniform(0.0, 2.0 * math.pi)
+    mean = config.current_speed * np.array([math.cos(heading), math.sin(heading), 0.0])
+    keys = np.array([children[name].generate_state(1, np.uint64)[0] for name in ("current", "torque", "sensor")],
+                    dtype=np.uint64)
+    return EpisodeDraw(plant, after, event_step, mean, keys, rng["task"])
