@@ -23,8 +23,9 @@ class PIDGains:
         validate_gains(self)
 
 
-# Tuned by `python -m baselines.tune pid` (docs/controllers.md): nominal plant, no disturbance.
-PID_GAINS = PIDGains(kp=(0.0, 0.0, 0.0), ki=(0.0, 0.0, 0.0), kd=(0.0, 0.0, 0.0))
+# Output of `python -m baselines.tune pid` (docs/controllers.md): nominal plant, no disturbance;
+# triple closed-loop pole at -omega, omega = 6.325 rad/s.
+PID_GAINS = PIDGains(kp=(95.25, 83.17, 9.283), ki=(200.8, 175.3, 19.57), kd=(15.06, 13.15, 1.468))
 
 
 class PID(Controller):

@@ -26,8 +26,9 @@ class SMCGains:
             raise ValueError(f"phi must be > 0, got {self.phi}")
 
 
-# Tuned by `python -m baselines.tune smc` (docs/controllers.md): nominal plant, no disturbance.
-SMC_GAINS = SMCGains(lam=(1.0, 1.0, 1.0), ks=(0.0, 0.0, 0.0), ksat=(0.0, 0.0, 0.0), phi=(1.0, 1.0, 1.0))
+# Output of `python -m baselines.tune smc` (docs/controllers.md): nominal plant, no disturbance;
+# grid point lam = 64 1/s, k = 23.78 1/s, sigma = 0.05.
+SMC_GAINS = SMCGains(lam=(64.0, 64.0, 64.0), ks=(18.87, 16.48, 1.839), ksat=(1.0, 2.0, 0.5), phi=(0.1, 0.1, 0.1))
 
 
 class SMC(Controller):

@@ -32,7 +32,7 @@ class TSMCDOBGains:
     """
 
     ks: float = 10.0
-    gamma: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    gamma: tuple[float, float, float] = (6.229, 6.229, 6.229)
     beta: float = 0.75
     alpha: float = 2.0
     nominal_terms: bool = True
@@ -43,8 +43,8 @@ class TSMCDOBGains:
             raise ValueError(f"beta must be in (0, 1), got {self.beta}")
 
 
-# gamma tuned by `python -m baselines.tune tsmc_dob` (docs/controllers.md): nominal plant, no disturbance.
-TSMCDOB_GAINS = TSMCDOBGains()
+# gamma from `python -m baselines.tune tsmc_dob` (docs/controllers.md): nominal plant, no disturbance.
+TSMCDOB_GAINS = TSMCDOBGains(gamma=(6.229, 6.229, 6.229))
 
 
 class TSMCDOB(Controller):

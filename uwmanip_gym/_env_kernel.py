@@ -122,25 +122,21 @@ def _lumped_disturbance(block, plant, x, tau_true, tau_cmd, v, out):
 
 
 @njit(cache=True)
-def _observe(block, keys, tau_cmd, a_sq, rec, obs):
-    """Fill the record and the observation from the current state (at step index k)."""
+def _observe(block, keys, tau_cmd, a_sq, dis_plant, dis_tau, dis_v, rec, obs):
+    """Fill the record and the observation from the current state (at step index k).
+
+    tau_dis is evaluated at the left limit of t_k: with the plant, the acting torque (noise included) and the
+    water velocity that drove the step that ended here (dis_plant, dis_tau, dis_v)."""
     st = block[B_STATE:B_STATE + N_STATE]
     cfg = block[B_CFG:B_CFG + N_CFG]
     exo = block[B_EXO:B_EXO + N_EXO]
     k = int(st[S_K])
     t = k * cfg[G_DT]
-    plant = _plant_row(block, k)
     x = st[S_X:S_X + 6]
     v = st[S_V:S_V + 3]
     reference(block[B_NOMINAL:B_NOMINAL + N_COEF], block[B_TASK:B_TASK + N_TASK], t,
               rec[R_QREF:R_QREF + 9], rec[R_EEREF:R_EEREF + 3])
-    # the torque acting during the step that led here, noise included (step k - 1)
-    tau_true = np.empty(3)
-    for i in range(3):
-        tau_true[i] = tau_cmd[i]
-        if k > 0 and exo[E_TAU_NOISE] > 0.0:
-            tau_true[i] += exo[E_TAU_NOISE] * counter_normal(keys[K_TORQUE], 3 * (k - 1) + i)
-    _lumped_disturbance(block, plant, x, tau_true, tau_cmd, v, rec[R_TAU_DIS:R_TAU_DIS + 3])
+    _lumped_disturbance(block, dis_plant, x, dis_tau, tau_cmd, dis_v, rec[R_TAU_DIS:R_TAU_DIS + 3])
     e2 = 0.0
     ed2 = 0.0
     for i in range(3):
@@ -152,7 +148,7 @@ def _observe(block, keys, tau_cmd, a_sq, rec, obs):
         ed = rec[R_QDREF + i] - x[3 + i]
         e2 += e * e
         ed2 += ed * ed
-    rec[R_EE], rec[R_EE + 1], rec[R_EE + 2] = tip_position(plant, x[0], x[1], x[2])
+    rec[R_EE], rec[R_EE + 1], rec[R_EE + 2] = tip_position(dis_plant, x[0], x[1], x[2])
     rec[R_COST_TRACK] = cfg[G_W] * e2
     rec[R_COST_VEL] = cfg[G_W + 1] * ed2
     rec[R_COST_EFFORT] = cfg[G_W + 2] * a_sq
@@ -181,7 +177,8 @@ def reset_one(block, keys, rec, obs):
     st[S_K] = 0.0
     for i in range(3):
         st[S_V + i] = exo[E_MU + i] + exo[E_SIG_STAT + i] * counter_normal(keys[K_CURRENT], i)
-    _observe(block, keys, np.zeros(3), 0.0, rec, obs)
+    zero = np.zeros(3)
+    _observe(block, keys, zero, 0.0, _plant_row(block, 0), zero, st[S_V:S_V + 3].copy(), rec, obs)
 
 
 @njit(cache=True)
@@ -206,7 +203,9 @@ def step_one(block, keys, action, rec, obs):
             tau_true[i] += exo[E_TAU_NOISE] * counter_normal(keys[K_TORQUE], 3 * k + i)
     x = st[S_X:S_X + 6]
     x_old = x.copy()
-    rk4(_plant_row(block, k), x, tau_true, st[S_V:S_V + 3], cfg[G_DT], int(cfg[G_NSUB]))
+    plant = _plant_row(block, k)
+    v_step = st[S_V:S_V + 3].copy()
+    rk4(plant, x, tau_true, v_step, cfg[G_DT], int(cfg[G_NSUB]))
     status = STATUS_OK
     for i in range(6):
         limit = cfg[G_QD_MAX] if i >= 3 else Q_MAX
@@ -220,7 +219,7 @@ def step_one(block, keys, action, rec, obs):
         st[S_V + i] = (mu + exo[E_PHI] * (st[S_V + i] - mu)
                        + exo[E_SIG_INNOV + i] * counter_normal(keys[K_CURRENT], 3 * (k + 1) + i))
     st[S_K] = k + 1
-    _observe(block, keys, tau_cmd, a_sq, rec, obs)
+    _observe(block, keys, tau_cmd, a_sq, plant, tau_true, v_step, rec, obs)
     return status
 
 

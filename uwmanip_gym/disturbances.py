@@ -115,13 +115,13 @@ PROFILES: dict[str, DisturbanceConfig] = {
     # the task, actuator noise and sensor noise (the paper lists these but gives no magnitudes).
     "paper": DisturbanceConfig(
         current_speed=0.25, current_std=0.1, current_vertical_std=0.03, current_time_constant=5.0,
-        mass_uncertainty=0.1, hydro_uncertainty=0.25, payload_range=(0.0, 0.5),
-        payload_change_probability=1.0, payload_change_window=(1.0, 4.0), payload_change_mass=(0.3, 0.8),
+        mass_uncertainty=0.1, hydro_uncertainty=0.25, payload_range=(0.0, 0.3),
+        payload_change_probability=1.0, payload_change_window=(1.0, 4.0), payload_change_mass=(0.2, 0.5),
         torque_noise_std=0.3, q_noise_std=5e-4, qd_noise_std=0.01),
     "rough": DisturbanceConfig(
         current_speed=0.6, current_std=0.2, current_vertical_std=0.08, current_time_constant=3.0,
-        mass_uncertainty=0.25, hydro_uncertainty=0.5, payload_range=(0.0, 1.0),
-        payload_change_probability=1.0, payload_change_window=(0.5, 4.0), payload_change_mass=(0.5, 1.5),
+        mass_uncertainty=0.25, hydro_uncertainty=0.5, payload_range=(0.0, 0.6),
+        payload_change_probability=1.0, payload_change_window=(0.5, 4.0), payload_change_mass=(0.4, 1.0),
         torque_noise_std=1.0, q_noise_std=2e-3, qd_noise_std=0.05),
 }
 

@@ -56,7 +56,7 @@ class ArmParams:
     drag_coefficient: float = 1.2
     skin_friction_coefficient: float = 0.01
     linear_damping: float = 1e-3
-    torque_limits: tuple[float, float, float] = (30.0, 40.0, 20.0)
+    torque_limits: tuple[float, float, float] = (20.0, 40.0, 10.0)
 
     def __post_init__(self) -> None:
         for name in ("lengths", "radii", "torque_limits"):

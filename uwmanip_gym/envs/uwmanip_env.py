@@ -35,7 +35,7 @@ class UWManipEnv(gym.Env):
 
     ## Action Space
 
-    ``Box(-1, 1, (3,), float32)``: joint torques as fractions of ``params.torque_limits`` (30, 40, 20) N m.
+    ``Box(-1, 1, (3,), float32)``: joint torques as fractions of ``params.torque_limits`` (20, 40, 10) N m.
     Out-of-range actions are clipped; NaN, inf or a wrong shape raise ValueError.
 
     ## Observation Space

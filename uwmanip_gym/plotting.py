@@ -1,0 +1,116 @@
+"""Figures of an :class:`~uwmanip_gym.evaluation.Evaluation` in the style of the paper's Figs. 3-9."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from uwmanip_gym.evaluation import Evaluation
+
+__all__ = ["plot_joint_errors", "plot_tip_paths", "plot_torques"]
+
+COLORS = {"PID": "tab:orange", "SMC": "tab:green", "TSMC+DOB": "tab:blue"}
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _color(policy: str, i: int) -> str:
+    return COLORS.get(policy, f"C{(i + 3) % 10}")
+
+
+def plot_joint_errors(ev: Evaluation, env_id: str, path: str | Path, title: str = "") -> None:
+    """Joint errors q_d - q over time, one panel per joint: the median over seeds and the 10-90% band."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(3, 1, figsize=(7, 7.5), sharex=True)
+    for i, policy in enumerate(ev.policies):
+        eps = [e for e in ev.select(policy, env_id) if e.trace is not None]
+        if not eps:
+            continue
+        n = min(len(e.trace["t"]) for e in eps)
+        t = eps[0].trace["t"][:n]
+        err = np.stack([(e.trace["q_ref"] - e.trace["q"])[:n] for e in eps])
+        med = np.median(err, axis=0)
+        lo, hi = np.percentile(err, [10, 90], axis=0)
+        for j, ax in enumerate(axes):
+            ax.plot(t, med[:, j], color=_color(policy, i), lw=1.4, label=policy)
+            if len(eps) > 1:
+                ax.fill_between(t, lo[:, j], hi[:, j], color=_color(policy, i), alpha=0.2, lw=0)
+    for j, ax in enumerate(axes):
+        ax.axhline(0.0, color="k", lw=0.5)
+        ax.set_ylabel(f"error in q{j + 1} [rad]")
+        ax.grid(alpha=0.3)
+    axes[0].legend(loc="upper right")
+    axes[-1].set_xlabel("t [s]")
+    n_seeds = len({e.seed for e in ev.select(env_id=env_id)})
+    fig.suptitle(title or f"{env_id}: joint errors (median and 10-90% band over {n_seeds} seeds)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_tip_paths(ev: Evaluation, env_id: str, path: str | Path, seed: int | None = None, title: str = "") -> None:
+    """The tip's path of every policy on one seed against the reference, in 3-D (Fig. 6)."""
+    plt = _pyplot()
+    fig = plt.figure(figsize=(7, 6))
+    ax = fig.add_subplot(projection="3d")
+    ref_drawn = False
+    points = []
+    for i, policy in enumerate(ev.policies):
+        eps = [e for e in ev.select(policy, env_id) if e.trace is not None and (seed is None or e.seed == seed)]
+        if not eps:
+            continue
+        tr = eps[0].trace
+        if not ref_drawn:
+            r = tr["ee_ref"]
+            ax.plot(r[:, 0], r[:, 1], r[:, 2], "k--", lw=2.0, label="reference")
+            ref_drawn = True
+        p = tr["ee_pos"]
+        points += [p, tr["ee_ref"]]
+        ax.plot(p[:, 0], p[:, 1], p[:, 2], color=_color(policy, i), lw=1.4, label=policy)
+    if points:                                          # equal scale on the three axes
+        allp = np.concatenate(points)
+        centre = 0.5 * (allp.min(axis=0) + allp.max(axis=0))
+        half = 0.55 * float(np.max(allp.max(axis=0) - allp.min(axis=0))) + 1e-3
+        ax.set_xlim(centre[0] - half, centre[0] + half)
+        ax.set_ylim(centre[1] - half, centre[1] + half)
+        ax.set_zlim(centre[2] - half, centre[2] + half)
+        ax.set_box_aspect((1, 1, 1))
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+    ax.legend(loc="upper left")
+    shown = seed if seed is not None else (ev.episodes[0].seed if ev.episodes else "")
+    ax.set_title(title or f"{env_id}: tip path, seed {shown}")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_torques(ev: Evaluation, env_id: str, path: str | Path, seed: int | None = None, title: str = "") -> None:
+    """Commanded joint torques over time on one seed, one panel per joint."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(3, 1, figsize=(7, 7.5), sharex=True)
+    for i, policy in enumerate(ev.policies):
+        eps = [e for e in ev.select(policy, env_id) if e.trace is not None and (seed is None or e.seed == seed)]
+        if not eps:
+            continue
+        tr = eps[0].trace
+        for j, ax in enumerate(axes):
+            ax.plot(tr["t"][1:], tr["tau"][1:, j], color=_color(policy, i), lw=0.9, label=policy)
+    for j, ax in enumerate(axes):
+        ax.set_ylabel(f"tau{j + 1} [N m]")
+        ax.grid(alpha=0.3)
+    axes[0].legend(loc="upper right")
+    axes[-1].set_xlabel("t [s]")
+    fig.suptitle(title or f"{env_id}: commanded torques")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
