@@ -76,7 +76,7 @@ def compare(args: argparse.Namespace) -> int:
     from uwmanip_gym.evaluation import evaluate
 
     env_ids = [TASK_IDS[t] for t in args.tasks]
-    policies = {name: cls.from_env for name, cls in CONTROLLERS.items() if name in args.policies}
+    policies = {name: CONTROLLERS[name].from_env for name in args.policies if name in CONTROLLERS}
     unknown = set(args.policies) - set(policies)
     if unknown:
         print(f"uwmanip compare: unknown policies {sorted(unknown)}; known: {list(CONTROLLERS)}", file=sys.stderr)

@@ -16,7 +16,7 @@ import numpy as np
 
 from baselines.controller import Controller, sig, validate_gains
 
-__all__ = ["TSMCDOB", "TSMCDOBGains"]
+__all__ = ["TSMCDOB", "TSMCDOBEq", "TSMCDOBGains"]
 
 
 @dataclass(frozen=True)
@@ -29,6 +29,10 @@ class TSMCDOBGains:
         beta: power of the signed powers, 0 < beta < 1 (Table II: 0.75).
         alpha: observer parameter of xi(qd) = alpha qd, so that L = alpha M^-1 [kg m^2/s] (Table II: 2).
         nominal_terms: add the nominal C qd + D + G to (15) (True) or follow (15) literally (False).
+        equivalent_term: add the surface's own derivative term gamma beta |e|^(beta-1) edot to the acceleration
+            of (15), as in the standard terminal sliding mode law (the paper's (15) leaves it out; without it
+            the state crosses the surface near e = 0 and overshoots). |e| is floored at ``e_floor``.
+        e_floor: floor of |e| in that term, which is singular at e = 0 [rad].
     """
 
     ks: float = 10.0
@@ -36,11 +40,15 @@ class TSMCDOBGains:
     beta: float = 0.75
     alpha: float = 2.0
     nominal_terms: bool = True
+    equivalent_term: bool = False
+    e_floor: float = 1e-3
 
     def __post_init__(self):
         validate_gains(self)
         if not 0.0 < self.beta < 1.0:
             raise ValueError(f"beta must be in (0, 1), got {self.beta}")
+        if not self.e_floor > 0.0:
+            raise ValueError(f"e_floor must be > 0, got {self.e_floor}")
 
 
 # gamma from `python -m baselines.tune tsmc_dob` (docs/controllers.md): nominal plant, no disturbance.
@@ -91,9 +99,24 @@ class TSMCDOB(Controller):
         self._fresh[:] = False
         self._d_hat = self._z + alpha * qd
         e = parts["q_ref"] - q
-        s = (parts["qd_ref"] - qd) + np.asarray(g.gamma) * sig(e, g.beta)
+        edot = parts["qd_ref"] - qd
+        gamma = np.asarray(g.gamma)
+        s = edot + gamma * sig(e, g.beta)
         v = parts["qdd_ref"] + g.ks * sig(s, g.beta)
+        if g.equivalent_term:
+            v = v + gamma * g.beta * np.maximum(np.abs(e), g.e_floor) ** (g.beta - 1.0) * edot
         return np.einsum("nij,nj->ni", M, v) + n - self._d_hat
 
     def _applied(self, tau: np.ndarray) -> None:
         self._tau_prev = tau
+
+
+# gamma from `python -m baselines.tune tsmc_dob_eq`: the same procedure, for the law with the equivalent term.
+TSMCDOB_EQ_GAINS = TSMCDOBGains(gamma=(15.84, 15.84, 15.84), equivalent_term=True)
+
+
+class TSMCDOBEq(TSMCDOB):
+    """TSMC+DOB with the standard equivalent-control term of the terminal surface (not the paper's (15))."""
+
+    default_gains = TSMCDOB_EQ_GAINS
+    name = "TSMC+DOB+eq"

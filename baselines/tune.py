@@ -33,7 +33,7 @@ import numpy as np
 import uwmanip_gym  # noqa: F401  (registers the envs)
 from baselines.pid import PID, PIDGains
 from baselines.smc import SMC, SMCGains
-from baselines.tsmc_dob import TSMCDOB, TSMCDOBGains
+from baselines.tsmc_dob import TSMCDOB, TSMCDOBEq, TSMCDOBGains
 from uwmanip_gym import PAPER_POSITIONING
 from uwmanip_gym.evaluation import run_episode
 
@@ -64,8 +64,8 @@ def smc_gains(m: np.ndarray, limits: np.ndarray, lam: float, k: float, sigma: fl
     return SMCGains(lam=_round([lam] * 3), ks=_round(m * k), ksat=_round(sigma * limits), phi=(SMC_PHI,) * 3)
 
 
-def tsmc_gains(gamma: float) -> TSMCDOBGains:
-    return TSMCDOBGains(gamma=_round([gamma] * 3))
+def tsmc_gains(gamma: float, equivalent_term: bool = False) -> TSMCDOBGains:
+    return TSMCDOBGains(gamma=_round([gamma] * 3), equivalent_term=equivalent_term)
 
 
 def _round(values) -> tuple[float, ...]:
@@ -88,16 +88,17 @@ def cost(controller_cls, gains, envs: dict[str, gym.Env]) -> float:
 
 
 def candidates(name: str, m: np.ndarray, limits: np.ndarray) -> Iterable[tuple[dict, object]]:
-    grid = {"pid": PID_GRID, "smc": SMC_GRID, "tsmc_dob": TSMC_GRID}[name]
+    grid = {"pid": PID_GRID, "smc": SMC_GRID, "tsmc_dob": TSMC_GRID, "tsmc_dob_eq": TSMC_GRID}[name]
     build: Callable = {"pid": lambda **p: pid_gains(m, **p), "smc": lambda **p: smc_gains(m, limits, **p),
-                       "tsmc_dob": lambda **p: tsmc_gains(**p)}[name]
+                       "tsmc_dob": lambda **p: tsmc_gains(**p),
+                       "tsmc_dob_eq": lambda **p: tsmc_gains(**p, equivalent_term=True)}[name]
     keys = list(grid)
     for values in itertools.product(*(grid[k] for k in keys)):
         point = {k: float(v) for k, v in zip(keys, values)}
         yield point, build(**point)
 
 
-CONTROLLER_CLASSES = {"pid": PID, "smc": SMC, "tsmc_dob": TSMCDOB}
+CONTROLLER_CLASSES = {"pid": PID, "smc": SMC, "tsmc_dob": TSMCDOB, "tsmc_dob_eq": TSMCDOBEq}
 
 
 def ideal_envs() -> dict[str, gym.Env]:

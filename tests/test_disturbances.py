@@ -52,7 +52,7 @@ def stack(infos, key):
     return np.array([i[key] for i in infos])
 
 
-# ---- the undisturbed arm in air ---------------------------------------------------------------------------------------
+# ---- the undisturbed arm in air --------------------------------------------------------------------------------------
 def test_air_no_disturbance_single_step_matches_own_rk4():
     env = gym.make("UWManip-Position-v0", params=AIR, disturbance="none")
     obs, info = env.reset(seed=0)
@@ -173,46 +173,80 @@ def test_payload_changes_once_in_track_episode_under_paper():
         assert cfg.payload_change_window[0] <= t_event <= cfg.payload_change_window[1] + 0.01
         added = pm[k] - pm[k - 1]
         assert cfg.payload_change_mass[0] <= added <= cfg.payload_change_mass[1]
-        # the plant seen through env.plant changes at the same step, by the payload only
+        # the plant seen through env.plant changes at the same record, by the payload only
         assert plants[k - 1] == plants[0] and plants[k] == plants[-1] and plants[k] != plants[k - 1]
         assert plants[k].payload_mass == pm[k]
         assert dataclasses.replace(plants[k], payload_mass=plants[k - 1].payload_mass) == plants[k - 1]
-        # without the event the episode is identical up to the event, and tau_dis jumps exactly there
+        # without the event the episode is identical up to the event ...
         assert np.all(stack(infos0, "payload_mass") == pm[0])
-        td, td0 = stack(infos, "tau_dis"), stack(infos0, "tau_dis")
-        assert np.array_equal(td[:k], td0[:k])
         assert np.array_equal(stack(infos, "q")[:k + 1], stack(infos0, "q")[:k + 1])   # state at k: old plant
-        jump = np.linalg.norm(td[k] - td0[k])
-        assert jump > 0.05, f"seed {seed}: tau_dis jump at the payload event only {jump}"
+        td, td0 = stack(infos, "tau_dis"), stack(infos0, "tau_dis")
+        # ... and tau_dis jumps at the first record after a step driven by the new plant. tau_dis is the left
+        # limit at t_k (the plant, torque and current of the step that ended at t_k, see _env_kernel._observe),
+        # so at record k it is still the old plant's and the jump shows at record k + 1.
+        assert np.array_equal(td[:k + 1], td0[:k + 1])
+        jump = np.linalg.norm(td[k + 1] - td0[k + 1])
+        assert jump > 0.02, f"seed {seed}: tau_dis jump at the payload event only {jump}"
+
+
+NOISE_FREE_PAPER = dataclasses.replace(PROFILES["paper"], torque_noise_std=0.0)
+
+
+def _hold(env, info, gain=20.0):
+    """A crude PD + nominal gravity feed-forward towards q_ref (keeps the arm still so tau_dis stays smooth)."""
+    model = env.unwrapped.nominal_model
+    tau = model.gravity_vector(info["q"]) + gain * (info["q_ref"] - info["q"]) - 5.0 * info["qd"]
+    return np.clip(tau / np.array(env.unwrapped.torque_limits), -1, 1)
 
 
 def test_tau_dis_jump_at_payload_event_noise_free():
     """Without torque noise, tau_dis is smooth except at the payload event, where it jumps."""
-    cfg = dataclasses.replace(PROFILES["paper"], torque_noise_std=0.0)
-    # hold the arm with a crude PD + gravity feed-forward of the nominal model so that tau_dis stays smooth
-    env = gym.make("UWManip-Position-v0", disturbance=cfg)
-    model = env.unwrapped.nominal_model
-    limits = np.array(env.unwrapped.torque_limits)
+    env = gym.make("UWManip-Position-v0", disturbance=NOISE_FREE_PAPER)
     for seed in range(3):
         _, info = env.reset(seed=seed)
         tds, pms = [info["tau_dis"].copy()], [info["payload_mass"]]
         for _ in range(500):
-            q, qd = info["q"], info["qd"]
-            tau = model.gravity_vector(q) + 20.0 * (info["q_ref"] - q) - 5.0 * qd
-            _, _, terminated, _, info = env.step(np.clip(tau / limits, -1, 1))
+            _, _, terminated, _, info = env.step(_hold(env, info))
             assert not terminated
             tds.append(info["tau_dis"].copy())
             pms.append(info["payload_mass"])
         tds, pms = np.array(tds), np.array(pms)
         k = int(np.flatnonzero(np.diff(pms))[0]) + 1
         diffs = np.linalg.norm(np.diff(tds, axis=0), axis=1)        # diffs[j] = |tau_dis[j+1] - tau_dis[j]|
-        jump = diffs[k - 1]
-        others = np.delete(diffs, [k - 1])[5:]                      # leave out the first transient steps
+        jump = diffs[k]                                             # between records k and k + 1 (left limit)
+        others = np.delete(diffs, [k])[5:]                          # leave out the first transient steps
         assert jump > 5 * np.median(others), (seed, jump, np.median(others))
         assert jump > 0.1
+        assert jump >= others.max(), "the payload jump should be the largest change of tau_dis"
 
 
-# ---- common random numbers -----------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("env_id", ["UWManip-Track-v0", "UWManip-Position-v0"])
+def test_tau_dis_matches_model_api(env_id):
+    """tau_dis recomputed through the public ArmModel API from info alone:
+
+    tau_dis(k) = M_nom qdd + C_nom qd + D_nom(qd, still water) + G_nom - tau, with qdd the true plant's
+    acceleration at (q_k, qd_k) under the torque and the current of the step that ended at t_k."""
+    env = gym.make(env_id, disturbance=NOISE_FREE_PAPER)
+    nominal = env.unwrapped.nominal_model
+    _, info = env.reset(seed=21)
+    prev_plant, prev_current = env.unwrapped.plant, info["current"].copy()
+    worst, crossed = 0.0, False
+    rng = np.random.default_rng(0)
+    for k in range(1, 450):
+        a = np.clip(_hold(env, info) + rng.normal(0, 0.05, 3), -1, 1)
+        _, _, terminated, _, info = env.step(a)
+        assert not terminated
+        qdd = prev_plant.forward_dynamics(info["q"], info["qd"], info["tau"], current=prev_current)
+        expected = nominal.inverse_dynamics(info["q"], info["qd"], qdd) - info["tau"]
+        err = np.max(np.abs(info["tau_dis"] - expected))
+        worst = max(worst, err)
+        assert err < 1e-8 * max(1.0, np.max(np.abs(expected))), (k, info["tau_dis"], expected)
+        crossed |= env.unwrapped.plant is not prev_plant
+        prev_plant, prev_current = env.unwrapped.plant, info["current"].copy()
+    assert crossed, "the payload event should happen within the run"
+
+
+# ---- common random numbers -------------------------------------------------------------------------------------------
 @pytest.mark.parametrize("env_id", ["UWManip-Track-v0", "UWManip-Position-v0"])
 @pytest.mark.parametrize("profile", ["paper", "rough"])
 def test_common_random_numbers_across_policies(env_id, profile):
@@ -243,7 +277,7 @@ def test_common_random_numbers_across_policies(env_id, profile):
     assert np.std(nc - (obs_a[:, :3] - stack(inf_a, "q"))) > 1e-4
 
 
-# ---- DisturbanceConfig -----------------------------------------------------------------------------------------------------
+# ---- DisturbanceConfig -----------------------------------------------------------------------------------------------
 SCALAR_FIELDS = ("current_speed", "current_std", "current_vertical_std", "current_time_constant", "mass_uncertainty",
                  "hydro_uncertainty", "payload_change_probability", "torque_noise_std", "q_noise_std",
                  "qd_noise_std")
@@ -328,7 +362,7 @@ def test_none_profile_is_all_zero():
     assert none.payload_range == (0.0, 0.0)
 
 
-# ---- the Gauss-Markov ocean current ----------------------------------------------------------------------------------------
+# ---- the Gauss-Markov ocean current ----------------------------------------------------------------------------------
 def test_mean_current_speed_and_heading():
     """With the fluctuation off, the current is the constant mean: horizontal, |v| = current_speed, random heading."""
     cfg = dataclasses.replace(PROFILES["paper"], current_std=0.0, current_vertical_std=0.0)

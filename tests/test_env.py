@@ -278,7 +278,7 @@ def test_valid_kwargs_construct():
         e.close()
 
 
-# ---- info and reward --------------------------------------------------------------------------------------------------
+# ---- info and reward -------------------------------------------------------------------------------------------------
 @pytest.mark.parametrize("env_id", ENV_IDS)
 def test_info_keys_and_reward_decomposition(env_id):
     weights = (2.0, 0.05, 0.3)
@@ -324,7 +324,7 @@ def test_info_arrays_are_not_aliased_between_steps():
     assert not np.array_equal(info1["q"], q0)
 
 
-# ---- episode end --------------------------------------------------------------------------------------------------------
+# ---- episode end -----------------------------------------------------------------------------------------------------
 @pytest.mark.parametrize("env_id,steps", [("UWManip-Track-v0", 700), ("UWManip-Position-v0", 500)])
 def test_truncation_at_registered_horizon(env_id, steps):
     e = gym.make(env_id)
@@ -360,7 +360,7 @@ def test_divergence_terminates_with_finite_obs():
     assert np.max(np.abs(info2["qd"])) > 0.01
 
 
-# ---- observation layout -------------------------------------------------------------------------------------------------
+# ---- observation layout ----------------------------------------------------------------------------------------------
 @pytest.mark.parametrize("encoder_only", [False, True])
 def test_obs_layout_round_trip(encoder_only):
     layout = ObsLayout(encoder_only=encoder_only)
@@ -440,7 +440,7 @@ def test_obs_matches_info(env_id, encoder_only):
         e.close()
 
 
-# ---- rendering ------------------------------------------------------------------------------------------------------------
+# ---- rendering -------------------------------------------------------------------------------------------------------
 @pytest.mark.parametrize("env_id", ENV_IDS)
 def test_rgb_array_render(env_id):
     e = gym.make(env_id, render_mode="rgb_array")

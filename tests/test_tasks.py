@@ -49,7 +49,7 @@ def reference_trace(env, seed=0, steps=700):
     return {k: np.array(v) for k, v in out.items()}
 
 
-# ---- the paper's path -------------------------------------------------------------------------------------------------
+# ---- the paper's path ------------------------------------------------------------------------------------------------
 def test_paper_path_definition():
     """Table IV: x = 0.3 + 0.2 sin(0.1 t), y = 0.3 + 0.2 cos(0.1 t), z = z0 + 0.2 sin(0.1 t)."""
     t = np.linspace(0, 7, 71)
@@ -193,7 +193,7 @@ def test_position_task_paper_values():
     assert env.unwrapped.episode_task == PAPER_POSITIONING
 
 
-# ---- randomised tasks -----------------------------------------------------------------------------------------------------
+# ---- randomised tasks ------------------------------------------------------------------------------------------------
 @pytest.mark.parametrize("env_id", ["UWManip-Track-v0", "UWManip-Position-v0"])
 def test_randomized_tasks_depend_on_seed_only(env_id):
     env = gym.make(env_id, randomize=True)
@@ -266,7 +266,7 @@ def test_random_path_function_is_seeded():
     assert a == b and a != c
 
 
-# ---- custom tasks --------------------------------------------------------------------------------------------------------------
+# ---- custom tasks ----------------------------------------------------------------------------------------------------
 def test_unreachable_path_task_raises_at_construction():
     far = PathTask(center=(0.6, 0.0, 0.5), axis_sin=(0.3, 0.0, 0.0), axis_cos=(0.0, 0.3, 0.0), omega=0.5)
     with pytest.raises(ValueError, match="unreachable"):

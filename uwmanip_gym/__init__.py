@@ -17,7 +17,7 @@ __version__ = "0.1.0"
 
 ENV_IDS = ("UWManip-Position-v0", "UWManip-Track-v0")
 
-register(id="UWManip-Position-v0", entry_point="uwmanip_gym.envs:UWManipEnv", kwargs={"task": "position"},
-         max_episode_steps=500)
-register(id="UWManip-Track-v0", entry_point="uwmanip_gym.envs:UWManipEnv", kwargs={"task": "track"},
-         max_episode_steps=700)
+for _id, _task, _steps in (("UWManip-Position-v0", "position", 500), ("UWManip-Track-v0", "track", 700)):
+    register(id=_id, entry_point="uwmanip_gym.envs:UWManipEnv",
+             vector_entry_point="uwmanip_gym.envs:UWManipVectorEnv", kwargs={"task": _task},
+             max_episode_steps=_steps)

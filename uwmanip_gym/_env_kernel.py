@@ -57,7 +57,7 @@ N_BLOCK = B_STATE + N_STATE
 K_CURRENT, K_TORQUE, K_SENSOR = 0, 1, 2
 N_KEYS = 3
 
-# ---- step record (the ground truth behind info) ---------------------------------------------------------------
+# ---- step record (the ground truth behind info; the vectors first, in the order of envs.INFO_VECTORS) ---------
 R_Q, R_QD, R_QREF, R_QDREF, R_QDDREF = 0, 3, 6, 9, 12
 R_EE, R_EEREF, R_CURRENT, R_TAU_DIS, R_TAU = 15, 18, 21, 24, 27
 R_COST_TRACK, R_COST_VEL, R_COST_EFFORT, R_REWARD, R_TIME, R_PAYLOAD = 30, 31, 32, 33, 34, 35
@@ -224,7 +224,16 @@ def step_one(block, keys, action, rec, obs):
 
 
 @njit(cache=True, parallel=True)
-def step_batch(blocks, keys, actions, recs, obs, status):
-    """step_one over a batch of envs, in parallel threads."""
+def step_batch(blocks, keys, actions, active, recs, obs, status):
+    """step_one over the active envs of a batch, in parallel threads (the same code as the single env)."""
     for i in prange(blocks.shape[0]):
-        status[i] = step_one(blocks[i], keys[i], actions[i], recs[i], obs[i])
+        if active[i]:
+            status[i] = step_one(blocks[i], keys[i], actions[i], recs[i], obs[i])
+
+
+@njit(cache=True)
+def step_batch_serial(blocks, keys, actions, active, recs, obs, status):
+    """step_batch in one thread: for small batches, where starting threads costs more than it saves."""
+    for i in range(blocks.shape[0]):
+        if active[i]:
+            status[i] = step_one(blocks[i], keys[i], actions[i], recs[i], obs[i])

@@ -182,27 +182,30 @@ def accelerations(c, q1, q2, q3, qd1, qd2, qd3, t1, t2, t3, vx, vy, vz):
 def rk4(c, x, tau, v, dt, nsub):
     """Advance x = (q, qd) in place by dt with nsub classical RK4 steps; tau and the water velocity v held."""
     h = dt / nsub
-    k = np.empty((4, 6))
-    y = np.empty(6)
+    t1, t2, t3 = tau[0], tau[1], tau[2]
+    vx, vy, vz = v[0], v[1], v[2]
+    q1, q2, q3, w1, w2, w3 = x[0], x[1], x[2], x[3], x[4], x[5]
     for _ in range(nsub):
-        for stage in range(4):
-            if stage == 0:
-                for i in range(6):
-                    y[i] = x[i]
-            else:
-                a = h if stage == 3 else 0.5 * h
-                for i in range(6):
-                    y[i] = x[i] + a * k[stage - 1, i]
-            a1, a2, a3 = accelerations(c, y[0], y[1], y[2], y[3], y[4], y[5],
-                                       tau[0], tau[1], tau[2], v[0], v[1], v[2])
-            k[stage, 0] = y[3]
-            k[stage, 1] = y[4]
-            k[stage, 2] = y[5]
-            k[stage, 3] = a1
-            k[stage, 4] = a2
-            k[stage, 5] = a3
-        for i in range(6):
-            x[i] += h / 6.0 * (k[0, i] + 2.0 * k[1, i] + 2.0 * k[2, i] + k[3, i])
+        a1, a2, a3 = accelerations(c, q1, q2, q3, w1, w2, w3, t1, t2, t3, vx, vy, vz)
+        b1, b2, b3 = accelerations(c, q1 + 0.5 * h * w1, q2 + 0.5 * h * w2, q3 + 0.5 * h * w3,
+                                   w1 + 0.5 * h * a1, w2 + 0.5 * h * a2, w3 + 0.5 * h * a3,
+                                   t1, t2, t3, vx, vy, vz)
+        u1, u2, u3 = w1 + 0.5 * h * a1, w2 + 0.5 * h * a2, w3 + 0.5 * h * a3     # stage-2 rates
+        d1, d2, d3 = accelerations(c, q1 + 0.5 * h * u1, q2 + 0.5 * h * u2, q3 + 0.5 * h * u3,
+                                   w1 + 0.5 * h * b1, w2 + 0.5 * h * b2, w3 + 0.5 * h * b3,
+                                   t1, t2, t3, vx, vy, vz)
+        r1, r2, r3 = w1 + 0.5 * h * b1, w2 + 0.5 * h * b2, w3 + 0.5 * h * b3     # stage-3 rates
+        e1, e2, e3 = accelerations(c, q1 + h * r1, q2 + h * r2, q3 + h * r3,
+                                   w1 + h * d1, w2 + h * d2, w3 + h * d3,
+                                   t1, t2, t3, vx, vy, vz)
+        s1, s2, s3 = w1 + h * d1, w2 + h * d2, w3 + h * d3                      # stage-4 rates
+        q1 += h / 6.0 * (w1 + 2.0 * u1 + 2.0 * r1 + s1)
+        q2 += h / 6.0 * (w2 + 2.0 * u2 + 2.0 * r2 + s2)
+        q3 += h / 6.0 * (w3 + 2.0 * u3 + 2.0 * r3 + s3)
+        w1 += h / 6.0 * (a1 + 2.0 * b1 + 2.0 * d1 + e1)
+        w2 += h / 6.0 * (a2 + 2.0 * b2 + 2.0 * d2 + e2)
+        w3 += h / 6.0 * (a3 + 2.0 * b3 + 2.0 * d3 + e3)
+    x[0], x[1], x[2], x[3], x[4], x[5] = q1, q2, q3, w1, w2, w3
 
 
 # ---- kinematics -----------------------------------------------------------------------------------------------
@@ -270,43 +273,25 @@ def inverse_kinematics(c, x, y, z, elbow, clip, out):
 
 
 @njit(cache=True)
-def _solve3(J, b, out):
-    """Solve J out = b for the arm's Jacobian by Cramer's rule (J non-singular away from the singularities)."""
-    a00 = J[1, 1] * J[2, 2] - J[1, 2] * J[2, 1]
-    a01 = J[0, 2] * J[2, 1] - J[0, 1] * J[2, 2]
-    a02 = J[0, 1] * J[1, 2] - J[0, 2] * J[1, 1]
-    det = J[0, 0] * a00 + J[1, 0] * a01 + J[2, 0] * a02
-    a10 = J[1, 2] * J[2, 0] - J[1, 0] * J[2, 2]
-    a11 = J[0, 0] * J[2, 2] - J[0, 2] * J[2, 0]
-    a12 = J[0, 2] * J[1, 0] - J[0, 0] * J[1, 2]
-    a20 = J[1, 0] * J[2, 1] - J[1, 1] * J[2, 0]
-    a21 = J[0, 1] * J[2, 0] - J[0, 0] * J[2, 1]
-    a22 = J[0, 0] * J[1, 1] - J[0, 1] * J[1, 0]
-    out[0] = (a00 * b[0] + a01 * b[1] + a02 * b[2]) / det
-    out[1] = (a10 * b[0] + a11 * b[1] + a12 * b[2]) / det
-    out[2] = (a20 * b[0] + a21 * b[1] + a22 * b[2]) / det
-
-
-@njit(cache=True)
-def _tip_bias_acceleration(c, q, qd, out):
-    """Tip acceleration at zero joint acceleration: Jdot(q, qd) qd."""
-    s1 = math.sin(q[0])
-    c1 = math.cos(q[0])
-    s2 = math.sin(q[1])
-    c2 = math.cos(q[1])
-    s23 = math.sin(q[1] + q[2])
-    c23 = math.cos(q[1] + q[2])
+def _joint_rates_of_tip(c, q1, q2, q3, bx, by, bz):
+    """Solve J(q) qd = b using the arm's structure: the t-component gives qd1, the (r, z) plane a 2x2 system."""
+    s1 = math.sin(q1)
+    c1 = math.cos(q1)
+    c2 = math.cos(q2)
+    s2 = math.sin(q2)
+    c23 = math.cos(q2 + q3)
+    s23 = math.sin(q2 + q3)
     L2 = c[C_L2]
     L3 = c[C_L3]
-    w1 = qd[0]
-    w2 = qd[1]
-    w23 = qd[1] + qd[2]
     rad = L2 * c2 + L3 * c23
-    rad_d = -(L2 * s2 * w2 + L3 * s23 * w23)
-    rad_dd = -(L2 * c2 * w2 * w2 + L3 * c23 * w23 * w23)
-    out[0] = -c1 * rad * w1 * w1 - 2.0 * s1 * w1 * rad_d + c1 * rad_dd
-    out[1] = -s1 * rad * w1 * w1 + 2.0 * c1 * w1 * rad_d + s1 * rad_dd
-    out[2] = -(L2 * s2 * w2 * w2 + L3 * s23 * w23 * w23)
+    br = c1 * bx + s1 * by
+    bt = -s1 * bx + c1 * by
+    a11 = -(L2 * s2 + L3 * s23)                # d rad / d q2, d rad / d q3, d z / d q2, d z / d q3
+    a12 = -L3 * s23
+    a21 = L2 * c2 + L3 * c23
+    a22 = L3 * c23
+    det = a11 * a22 - a12 * a21                # = L2 L3 sin(q3): zero at the stretched-out singularity
+    return bt / rad, (a22 * br - a12 * bz) / det, (a11 * bz - a21 * br) / det
 
 
 @njit(cache=True)
@@ -319,40 +304,50 @@ def reference(c, task, t, ref, ee_ref):
             ref[6 + i] = 0.0
         ee_ref[0], ee_ref[1], ee_ref[2] = tip_position(c, ref[0], ref[1], ref[2])
         return
-    ph = task[T_OMEGA] * t + task[T_PHASE]
+    w = task[T_OMEGA]
+    ph = w * t + task[T_PHASE]
     sp = math.sin(ph)
     cp = math.cos(ph)
-    w = task[T_OMEGA]
-    p = np.empty(3)
-    pd = np.empty(3)
-    pdd = np.empty(3)
+    p = np.empty(9)                            # p, pd, pdd
     for i in range(3):
         a = task[T_A + i]
         b = task[T_B + i]
         p[i] = task[T_C + i] + a * sp + b * cp
-        pd[i] = w * (a * cp - b * sp)
-        pdd[i] = -w * w * (a * sp + b * cp)
+        p[3 + i] = w * (a * cp - b * sp)
+        p[6 + i] = -w * w * (a * sp + b * cp)
         ee_ref[i] = p[i]
     if task[T_CLIP] != 0.0:
-        _project_on_shell(c, p, pd, pdd)
-    q = ref[0:3]
-    inverse_kinematics(c, p[0], p[1], p[2], task[T_ELBOW], True, q)
-    dq1 = q[0] - task[T_AZ]
-    q[0] = task[T_AZ] + dq1 - 2.0 * math.pi * math.floor(dq1 / (2.0 * math.pi) + 0.5)
-    J = np.empty((3, 3))
-    tip_jacobian(c, q[0], q[1], q[2], J)
-    qd = ref[3:6]
-    _solve3(J, pd, qd)
-    bias = np.empty(3)
-    _tip_bias_acceleration(c, q, qd, bias)
-    for i in range(3):
-        pdd[i] -= bias[i]
-    _solve3(J, pdd, ref[6:9])
+        _project_on_shell(c, p)
+    inverse_kinematics(c, p[0], p[1], p[2], task[T_ELBOW], True, ref)
+    dq1 = ref[0] - task[T_AZ]
+    ref[0] = task[T_AZ] + dq1 - 2.0 * math.pi * math.floor(dq1 / (2.0 * math.pi) + 0.5)
+    q1, q2, q3 = ref[0], ref[1], ref[2]
+    w1, w2, w3 = _joint_rates_of_tip(c, q1, q2, q3, p[3], p[4], p[5])
+    ref[3], ref[4], ref[5] = w1, w2, w3
+    # tip acceleration at zero joint acceleration, Jdot(q, qd) qd
+    s1 = math.sin(q1)
+    c1 = math.cos(q1)
+    s2 = math.sin(q2)
+    c2 = math.cos(q2)
+    s23 = math.sin(q2 + q3)
+    c23 = math.cos(q2 + q3)
+    L2 = c[C_L2]
+    L3 = c[C_L3]
+    w23 = w2 + w3
+    rad = L2 * c2 + L3 * c23
+    rad_d = -(L2 * s2 * w2 + L3 * s23 * w23)
+    rad_dd = -(L2 * c2 * w2 * w2 + L3 * c23 * w23 * w23)
+    bx = -c1 * rad * w1 * w1 - 2.0 * s1 * w1 * rad_d + c1 * rad_dd
+    by = -s1 * rad * w1 * w1 + 2.0 * c1 * w1 * rad_d + s1 * rad_dd
+    bz = -(L2 * s2 * w2 * w2 + L3 * s23 * w23 * w23)
+    ref[6], ref[7], ref[8] = _joint_rates_of_tip(c, q1, q2, q3, p[6] - bx, p[7] - by, p[8] - bz)
 
 
 @njit(cache=True)
-def _project_on_shell(c, p, pd, pdd):
-    """Project a point outside the reach radial onto the shell (1 - margin) * reach, with its time derivatives."""
+def _project_on_shell(c, p):
+    """Project a point beyond the reach radially onto the shell (1 - margin) * reach, with its time derivatives.
+
+    p holds position, velocity and acceleration (9 values) and is changed in place."""
     dx = p[0]
     dy = p[1]
     dz = p[2] - c[C_D1]
@@ -360,8 +355,9 @@ def _project_on_shell(c, p, pd, pdd):
     shell = (c[C_L2] + c[C_L3]) * (1.0 - REACH_MARGIN)
     if n <= shell:
         return
-    d = np.array([dx, dy, dz])
-    u = d / n
+    u = np.array([dx, dy, dz]) / n
+    pd = p[3:6]
+    pdd = p[6:9]
     nd = u[0] * pd[0] + u[1] * pd[1] + u[2] * pd[2]
     ud = (pd - u * nd) / n
     ndd = ud[0] * pd[0] + ud[1] * pd[1] + ud[2] * pd[2] + u[0] * pdd[0] + u[1] * pdd[1] + u[2] * pdd[2]
@@ -370,5 +366,5 @@ def _project_on_shell(c, p, pd, pdd):
     p[1] = shell * u[1]
     p[2] = c[C_D1] + shell * u[2]
     for i in range(3):
-        pd[i] = shell * ud[i]
-        pdd[i] = shell * udd[i]
+        p[3 + i] = shell * ud[i]
+        p[6 + i] = shell * udd[i]

@@ -246,7 +246,18 @@ class Evaluation:
                 "summary": self.summary(),
                 "episodes": [{"env_id": e.env_id, "policy": e.policy, "seed": e.seed, **e.metrics}
                              for e in self.episodes], **extra}
-        Path(path).write_text(json.dumps(data, indent=1, default=_json_default))
+        Path(path).write_text(json.dumps(_finite_or_none(data), indent=1, default=_json_default, allow_nan=False))
+
+
+def _finite_or_none(x):
+    """NaN and inf become null: strict JSON has no NaN."""
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    if isinstance(x, dict):
+        return {k: _finite_or_none(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_finite_or_none(v) for v in x]
+    return x
 
 
 def _json_default(x):

@@ -15,7 +15,7 @@ from uwmanip_gym.disturbances import DisturbanceConfig, draw_episode, resolve_di
 from uwmanip_gym.model import ArmModel, coefficients
 from uwmanip_gym.observation import ObsLayout
 from uwmanip_gym.params import ArmParams
-from uwmanip_gym.tasks import (PAPER_POSITIONING, PathTask, SetpointTask, paper_path, random_path,
+from uwmanip_gym.tasks import (PAPER_POSITIONING, PATH_READINGS, PathTask, SetpointTask, paper_path, random_path,
                                random_setpoint)
 
 __all__ = ["UWManipEnv"]
@@ -78,10 +78,12 @@ class UWManipEnv(gym.Env):
 
     ## Info
 
-    Ground truth at the returned time: ``q``, ``qd`` (true state), ``q_ref``, ``qd_ref``, ``qdd_ref``, ``ee_pos``
-    and ``ee_ref`` (tip and desired tip, m), ``current`` (water velocity, m/s), ``tau`` (commanded torque, N m),
-    ``tau_dis`` (true lumped disturbance torque relative to the nominal model, N m, sign of eq. 10), ``t`` (s),
-    ``payload_mass`` (kg), ``diverged``, and the reward terms.
+    Ground truth at the returned time t: ``q``, ``qd`` (true state), ``q_ref``, ``qd_ref``, ``qdd_ref``, ``ee_pos``
+    and ``ee_ref`` (tip and desired tip, m), ``current`` (water velocity, m/s) and ``payload_mass`` (kg) for the
+    step that starts at t, ``tau`` (the commanded torque of the step that ended at t, N m), ``tau_dis`` (the true
+    lumped disturbance torque relative to the nominal model, N m, sign of eq. 10, at the left limit of t: with
+    the plant, current, torque and noise of the step that ended at t), ``t`` (s), ``diverged``, and the reward
+    terms (docs/disturbances.md).
 
     ## Version History
 
@@ -120,6 +122,7 @@ class UWManipEnv(gym.Env):
         self.task = self._resolve_task(task, path)
         self.task_kind = "position" if isinstance(self.task, SetpointTask) else "track"
         self.obs_layout = ObsLayout(encoder_only=bool(encoder_only))
+        self._obs_size = self.obs_layout.size
         self.torque_limits = np.array(params.torque_limits)
 
         self.action_space = spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
@@ -142,6 +145,8 @@ class UWManipEnv(gym.Env):
 
     # ---- construction helpers ---------------------------------------------------------------------------------
     def _resolve_task(self, task, path: str):
+        if path not in PATH_READINGS:
+            raise ValueError(f"path must be one of {PATH_READINGS}, got {path!r}")
         if isinstance(task, (SetpointTask, PathTask)):
             task.vector(self.nominal_model)              # validates it against the arm (reachability)
             return task
@@ -170,17 +175,13 @@ class UWManipEnv(gym.Env):
         return obs, info
 
     def step(self, action):
+        a = action if type(action) is np.ndarray else np.asarray(action)
+        if a.shape != (3,) or (a.dtype != np.float32 and a.dtype != np.float64):
+            a = _checked_action(a)
         if self._block is None:
             raise RuntimeError("call reset() before step()")
-        a = np.asarray(action)
-        if a.shape != (3,):
-            raise ValueError(f"action must have shape (3,) (one normalised torque per joint), got {a.shape}")
-        if a.dtype != np.float32 and a.dtype != np.float64:
-            if a.dtype.kind not in "biuf":
-                raise ValueError(f"action must be numeric, got dtype {a.dtype}")
-            a = a.astype(np.float64)
         rec = np.empty(E.N_REC)
-        obs = np.empty(self.obs_layout.size, dtype=np.float32)
+        obs = np.empty(self._obs_size, dtype=np.float32)
         status = E.step_one(self._block, self._keys, a, rec, obs)
         if status == E.STATUS_BAD_ACTION:
             raise ValueError(f"action contains NaN or inf: {a}")
@@ -269,23 +270,26 @@ def build_episode(params: ArmParams, nominal: ArmModel, config: DisturbanceConfi
     return block, draw.keys.copy(), _Draw(draw), task
 
 
+def _checked_action(a: np.ndarray) -> np.ndarray:
+    """The slow path of step(): a clear error for a wrong shape or type, else a float64 copy."""
+    if a.shape != (3,):
+        raise ValueError(f"action must have shape (3,) (one normalised torque per joint), got {a.shape}")
+    if a.dtype.kind not in "biuf":
+        raise ValueError(f"action must be numeric, got dtype {a.dtype}")
+    return a.astype(np.float64)
+
+
+INFO_VECTORS = ("q", "qd", "q_ref", "qd_ref", "qdd_ref", "ee_pos", "ee_ref", "current", "tau_dis", "tau")
+
+
 def record_to_info(rec: np.ndarray, diverged: bool) -> dict[str, Any]:
     """The info dict of a step record (views into rec, which is fresh every step)."""
-    return {
-        "q": rec[E.R_Q:E.R_Q + 3],
-        "qd": rec[E.R_QD:E.R_QD + 3],
-        "q_ref": rec[E.R_QREF:E.R_QREF + 3],
-        "qd_ref": rec[E.R_QDREF:E.R_QDREF + 3],
-        "qdd_ref": rec[E.R_QDDREF:E.R_QDDREF + 3],
-        "ee_pos": rec[E.R_EE:E.R_EE + 3],
-        "ee_ref": rec[E.R_EEREF:E.R_EEREF + 3],
-        "current": rec[E.R_CURRENT:E.R_CURRENT + 3],
-        "tau_dis": rec[E.R_TAU_DIS:E.R_TAU_DIS + 3],
-        "tau": rec[E.R_TAU:E.R_TAU + 3],
-        "t": float(rec[E.R_TIME]),
-        "payload_mass": float(rec[E.R_PAYLOAD]),
-        "reward_tracking": -float(rec[E.R_COST_TRACK]),
-        "reward_velocity": -float(rec[E.R_COST_VEL]),
-        "reward_effort": -float(rec[E.R_COST_EFFORT]),
-        "diverged": diverged,
-    }
+    info = dict(zip(INFO_VECTORS, rec[:E.R_COST_TRACK].reshape(-1, 3)))
+    cost_track, cost_vel, cost_effort, _, t, payload = rec[E.R_COST_TRACK:].tolist()
+    info["t"] = t
+    info["payload_mass"] = payload
+    info["reward_tracking"] = -cost_track
+    info["reward_velocity"] = -cost_vel
+    info["reward_effort"] = -cost_effort
+    info["diverged"] = diverged
+    return info

@@ -1,0 +1,128 @@
+"""Speed of uwmanip-gym against MuJoCo's Reacher-v5, measured side by side in one run.
+
+    python benchmarks/bench_speed.py            # full run (about two minutes)
+    python benchmarks/bench_speed.py --quick    # fewer steps and batch sizes
+
+Measures, with the "paper" disturbances on (the default):
+* steps/s of the single env through gym.make against Reacher-v5 through gym.make;
+* env-steps/s of the native batched env (gym.make_vec, vector_entry_point) at N = 1 ... 16384 against Reacher-v5
+  in gymnasium's SyncVectorEnv (whose throughput hardly depends on N; measured at N = 64);
+* import time of uwmanip_gym, and the latency of the first reset + step in a fresh process (numba's cache warm).
+Actions are pre-sampled; every figure is the best of several repeats, and ratios are taken within the run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+
+import gymnasium as gym
+import numpy as np
+
+import uwmanip_gym
+
+ENV_ID = "UWManip-Track-v0"
+
+
+def best_rate(fn, steps: int, repeats: int) -> float:
+    """Best-of-repeats rate of fn(steps) calls-worth of steps per second."""
+    best = 0.0
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn(steps)
+        best = max(best, steps / (time.perf_counter() - t))
+    return best
+
+
+def single_rate(env_id: str, steps: int, repeats: int, **kw) -> float:
+    env = gym.make(env_id, **kw)
+    env.reset(seed=0)
+    acts = np.stack([env.action_space.sample() for _ in range(1000)])
+
+    def run(n):
+        for k in range(n):
+            _, _, term, trunc, _ = env.step(acts[k % 1000])
+            if term or trunc:
+                env.reset()
+
+    run(1000)
+    rate = best_rate(run, steps, repeats)
+    env.close()
+    return rate
+
+
+def vector_rate(make, num_envs: int, steps: int, repeats: int) -> float:
+    env = make(num_envs)
+    env.reset(seed=0)
+    acts = np.stack([env.action_space.sample() for _ in range(16)])
+
+    def run(n):
+        for k in range(n):
+            env.step(acts[k % 16])
+
+    run(max(2, steps // 10))
+    rate = best_rate(run, steps, repeats) * num_envs
+    env.close()
+    return rate
+
+
+def subprocess_seconds(code: str, repeats: int = 3) -> float:
+    """Best wall time of running code in a fresh interpreter (minus the interpreter's own start)."""
+    def wall(c):
+        t = time.perf_counter()
+        subprocess.run([sys.executable, "-c", c], check=True, env={**os.environ, "PYTHONWARNINGS": "ignore"})
+        return time.perf_counter() - t
+    base = min(wall("pass") for _ in range(repeats))
+    return min(wall(code) for _ in range(repeats)) - base
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--quick", action="store_true", help="fewer steps and batch sizes (for a smoke run)")
+    parser.add_argument("--json", default=None, help="also write the results to this JSON file")
+    args = parser.parse_args()
+    steps, repeats = (3000, 2) if args.quick else (30000, 5)
+    sizes = (1, 64, 1024) if args.quick else (1, 64, 1024, 4096, 16384)
+
+    res: dict[str, float] = {}
+    res["import_s"] = subprocess_seconds("import uwmanip_gym")
+    res["first_step_s"] = subprocess_seconds(
+        "import gymnasium as gym, uwmanip_gym, numpy as np, time; t = time.perf_counter(); "
+        f"e = gym.make('{ENV_ID}'); e.reset(seed=0); e.step(np.zeros(3, np.float32))") - res["import_s"]
+
+    res["reacher_single"] = single_rate("Reacher-v5", steps // 3, repeats)
+    res["uwmanip_single"] = single_rate(ENV_ID, steps, repeats)
+    res["uwmanip_single_none"] = single_rate(ENV_ID, steps, repeats, disturbance="none")
+    res["reacher_sync64"] = vector_rate(
+        lambda n: gym.make_vec("Reacher-v5", num_envs=n, vectorization_mode="sync"), 64, max(20, steps // 1000),
+        repeats)
+    for n in sizes:
+        res[f"uwmanip_vec{n}"] = vector_rate(
+            lambda k: gym.make_vec(ENV_ID, num_envs=k, vectorization_mode="vector_entry_point"), n,
+            max(20, min(steps, 2 * steps // n)), repeats)
+
+    r1 = res["uwmanip_single"] / res["reacher_single"]
+    print(f"# uwmanip-gym speed ({ENV_ID}, 'paper' disturbances; {os.cpu_count()} cores)\n")
+    print("| measurement | uwmanip-gym | Reacher-v5 | ratio |")
+    print("|---|---|---|---|")
+    print(f"| single env, gym.make, steps/s | {res['uwmanip_single']:,.0f} | {res['reacher_single']:,.0f} | "
+          f"{r1:.1f}x |")
+    print(f"| single env, disturbance='none', steps/s | {res['uwmanip_single_none']:,.0f} | "
+          f"{res['reacher_single']:,.0f} | {res['uwmanip_single_none'] / res['reacher_single']:.1f}x |")
+    for n in sizes:
+        rate = res[f"uwmanip_vec{n}"]
+        print(f"| batched N = {n}, env-steps/s (Reacher: SyncVectorEnv N = 64) | {rate:,.0f} | "
+              f"{res['reacher_sync64']:,.0f} | {rate / res['reacher_sync64']:.1f}x |")
+    print(f"\nimport uwmanip_gym: {res['import_s']:.2f} s; first make + reset + step in a fresh process "
+          f"(warm numba cache): {res['first_step_s']:.2f} s")
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(res, f, indent=1)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,166 @@
+"""Tests of the ``uwmanip`` command line (agents.cli): ``compare`` writes the report, tables, JSON and figures;
+argument errors exit with status 2; the console script is installed."""
+
+from __future__ import annotations
+
+import csv
+import json
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from agents import cli
+
+VERDICTS = {"holds", "does not hold", "inconclusive"}
+FIGURES = ("fig_position_joint_errors.png", "fig_track_joint_errors.png", "fig_track_tip_path.png",
+           "fig_position_torques.png", "fig_track_torques.png")
+OUTPUTS = ("report.md", "summary.csv", "episodes.csv", "paired.csv", "results.json")
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.fixture(scope="module")
+def compare_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("compare")
+    code = cli.main(["compare", "--seeds", "2", "--tasks", "position", "track", "--out", str(out), "--no-progress"])
+    return code, out
+
+
+def test_compare_returns_zero_and_writes_every_output(compare_run):
+    code, out = compare_run
+    assert code == 0
+    for name in OUTPUTS + FIGURES:
+        path = out / name
+        assert path.is_file(), f"missing {name}"
+        assert path.stat().st_size > 0, f"empty {name}"
+
+
+def test_figures_are_png_images(compare_run):
+    _, out = compare_run
+    for name in FIGURES:
+        data = (out / name).read_bytes()
+        assert data[:8] == PNG_MAGIC, name
+        assert len(data) > 10_000, f"{name} looks blank ({len(data)} bytes)"
+
+
+def test_csv_outputs_have_one_row_per_episode_policy_and_comparison(compare_run):
+    _, out = compare_run
+    episodes = list(csv.DictReader(open(out / "episodes.csv")))
+    assert len(episodes) == 2 * 3 * 2                        # tasks x policies x seeds
+    assert {r["policy"] for r in episodes} == {"PID", "SMC", "TSMC+DOB"}
+    assert {r["env_id"] for r in episodes} == {"UWManip-Position-v0", "UWManip-Track-v0"}
+    assert {r["seed"] for r in episodes} == {"0", "1"}
+    for r in episodes:
+        assert float(r["joint_rmse"]) > 0 and float(r["diverged"]) == 0.0
+    summary = list(csv.DictReader(open(out / "summary.csv")))
+    assert len(summary) == 2 * 3
+    assert all(r["episodes"] == "2" for r in summary)
+    paired = list(csv.DictReader(open(out / "paired.csv")))
+    assert len(paired) == 2 * len(cli.PAIRED_METRICS) * 2  # tasks x metrics x (PID, SMC)
+    assert {r["a"] for r in paired} == {"TSMC+DOB"} and {r["b"] for r in paired} == {"PID", "SMC"}
+    assert all(r["n"] == "2" for r in paired)
+
+
+def test_results_json_holds_settings_and_claims(compare_run):
+    _, out = compare_run
+    data = json.loads((out / "results.json").read_text())
+    assert data["settings"]["seeds"] == [0, 1]
+    assert data["settings"]["disturbance"] == "paper"
+    assert data["settings"]["tasks"] == ["UWManip-Position-v0", "UWManip-Track-v0"]
+    assert len(data["episodes"]) == 12
+    claims = data["claims"]
+    assert len(claims) == 10
+    for c in claims:
+        assert c["verdict"] in VERDICTS, c
+        assert c["claim"] and c["evidence"]
+
+
+def test_claim_verdicts_follow_their_evidence(compare_run):
+    """'holds' iff the paired CI lies below 0, 'does not hold' iff above; thresholds compare the mean."""
+    _, out = compare_run
+    claims = json.loads((out / "results.json").read_text())["claims"]
+    num = r"(-?[\d.]+(?:e[-+]?\d+)?|nan)"
+    for c in claims:
+        paired = re.search(rf"paired diff {num} ± {num}", c["evidence"])
+        if paired:
+            mean, half = float(paired.group(1)), float(paired.group(2))
+            expected = "holds" if mean + half < 0 else ("does not hold" if mean - half > 0 else "inconclusive")
+        else:
+            m = re.search(rf": \S+ {num} \(threshold {num}\)", c["evidence"])
+            assert m, c
+            expected = "holds" if float(m.group(1)) < float(m.group(2)) else "does not hold"
+        assert c["verdict"] == expected, c
+
+
+def test_report_contains_table_and_claims(compare_run):
+    _, out = compare_run
+    report = (out / "report.md").read_text()
+    assert report.startswith("# uwmanip compare")
+    assert "| env | policy |" in report
+    assert "## The paper's claims" in report
+    for name in ("PID", "SMC", "TSMC+DOB"):
+        assert f"| {name} |" in report
+    claims = json.loads((out / "results.json").read_text())["claims"]
+    for c in claims:
+        assert c["claim"] in report
+
+
+def test_compare_single_task_and_no_figures(tmp_path, capsys):
+    code = cli.main(["compare", "--seeds", "1", "--tasks", "position", "--policies", "TSMC+DOB", "SMC",
+                     "--disturbance", "none", "--no-figures", "--no-progress", "--out", str(tmp_path)])
+    assert code == 0
+    assert not list(tmp_path.glob("*.png"))
+    data = json.loads((tmp_path / "results.json").read_text())
+    assert set(data["settings"]["policies"]) == {"SMC", "TSMC+DOB"}
+    assert {e["policy"] for e in data["episodes"]} == {"SMC", "TSMC+DOB"}
+    assert {e["env_id"] for e in data["episodes"]} == {"UWManip-Position-v0"}
+    assert "TSMC+DOB" in capsys.readouterr().out
+
+
+def test_help_exits_zero_with_usage(capsys):
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["--help"])
+    assert exc.value.code == 0
+    out = capsys.readouterr().out
+    assert "usage: uwmanip" in out and "compare" in out
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["compare", "--help"])
+    assert exc.value.code == 0
+    out = capsys.readouterr().out
+    assert "--seeds" in out and "--tasks" in out and "--out" in out
+
+
+def test_unknown_policy_returns_2(tmp_path, capsys):
+    code = cli.main(["compare", "--seeds", "1", "--policies", "PID", "LQR", "--out", str(tmp_path / "x"),
+                     "--no-progress"])
+    assert code == 2
+    assert "LQR" in capsys.readouterr().err
+    assert not (tmp_path / "x" / "results.json").exists()
+
+
+@pytest.mark.parametrize("seeds", ["0", "-3"])
+def test_non_positive_seeds_return_2(tmp_path, capsys, seeds):
+    assert cli.main(["compare", "--seeds", seeds, "--out", str(tmp_path / "x"), "--no-progress"]) == 2
+    assert "--seeds" in capsys.readouterr().err
+    assert not (tmp_path / "x" / "results.json").exists()
+
+
+def test_bad_arguments_exit_2(capsys):
+    for argv in (["compare", "--tasks", "swim"], [], ["frobnicate"]):
+        with pytest.raises(SystemExit) as exc:
+            cli.main(argv)
+        assert exc.value.code == 2, argv
+    capsys.readouterr()
+
+
+def test_console_script_is_installed():
+    script = Path(sys.executable).parent / "uwmanip"
+    if not script.exists():
+        script = Path("/work/main/.venv/bin/uwmanip")
+    if not script.exists():
+        pytest.skip("console script uwmanip not installed")
+    result = subprocess.run([str(script), "--help"], capture_output=True, text=True, timeout=60)
+    assert result.returncode == 0, result.stderr
+    assert "usage: uwmanip" in result.stdout

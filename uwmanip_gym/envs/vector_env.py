@@ -1,0 +1,174 @@
+"""A native batched vector env: all sub-envs advance in one compiled, multi-threaded call.
+
+It runs the same kernel (``_env_kernel.step_one``) as :class:`UWManipEnv`, on a 2-D array of per-env blocks,
+so each sub-env's episode equals the single env's for the same seed, bit for bit.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from uwmanip_gym import _env_kernel as E
+from uwmanip_gym.envs.uwmanip_env import INFO_VECTORS, UWManipEnv, build_episode
+
+__all__ = ["UWManipVectorEnv"]
+
+PARALLEL_MIN_ENVS = 32      # below this many sub-envs one thread is faster (measured: benchmarks/bench_speed.py)
+AUTORESET_MODES = {"next_step": AutoresetMode.NEXT_STEP, "same_step": AutoresetMode.SAME_STEP}
+INFO_SCALARS = ("t", "payload_mass", "reward_tracking", "reward_velocity", "reward_effort")
+
+
+class UWManipVectorEnv(VectorEnv):
+    """``num_envs`` arms stepped together, for ``gym.make_vec(id, num_envs, vectorization_mode="vector_entry_point")``.
+
+    Args:
+        num_envs: number of sub-environments.
+        max_episode_steps: truncation length (``gym.make_vec`` passes the registered one).
+        autoreset_mode: ``"next_step"`` (Gymnasium's default: the step after a sub-env ends resets it, returns its
+            first observation with reward 0 and ignores its action) or ``"same_step"`` (the ending step already
+            returns the first observation of the next episode; the last one is in ``infos["final_obs"]`` and
+            ``infos["final_info"]``, as SB3 expects).
+        **env_kwargs: the keyword arguments of :class:`UWManipEnv` (rendering is not supported here).
+
+    Seeding: ``reset(seed=s)`` seeds sub-env i with ``s + i``; ``reset(seed=[s0, s1, ...])`` seeds each one.
+    The infos are dicts of arrays with Gymnasium's ``"_key"`` masks; their keys are the single env's.
+    """
+
+    def __init__(self, num_envs: int, max_episode_steps: int | None = None,
+                 autoreset_mode: str | AutoresetMode = "next_step", **env_kwargs):
+        if not (isinstance(num_envs, (int, np.integer)) and num_envs >= 1):
+            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        if max_episode_steps is not None and not (isinstance(max_episode_steps, (int, np.integer))
+                                                  and max_episode_steps >= 1):
+            raise ValueError(f"max_episode_steps must be None or an integer >= 1, got {max_episode_steps!r}")
+        if env_kwargs.get("render_mode") is not None:
+            raise ValueError("the vector env does not render; make a single env with render_mode instead")
+        if isinstance(autoreset_mode, str):
+            if autoreset_mode not in AUTORESET_MODES:
+                raise ValueError(f"autoreset_mode must be one of {list(AUTORESET_MODES)}, got {autoreset_mode!r}")
+            autoreset_mode = AUTORESET_MODES[autoreset_mode]
+        if autoreset_mode not in AUTORESET_MODES.values():
+            raise ValueError(f"autoreset_mode {autoreset_mode} is not supported")
+        self._proto = UWManipEnv(**env_kwargs)         # validates the kwargs; holds the shared configuration
+        self.num_envs = int(num_envs)
+        self.max_episode_steps = max_episode_steps
+        self.autoreset_mode = autoreset_mode
+        self.metadata = {"autoreset_mode": autoreset_mode, "render_modes": []}
+        self.render_mode = None
+        self.single_observation_space = self._proto.observation_space
+        self.single_action_space = self._proto.action_space
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.nominal_model = self._proto.nominal_model
+        self.obs_layout = self._proto.obs_layout
+        self.torque_limits = self._proto.torque_limits
+        self.dt = self._proto.dt
+
+        n = self.num_envs
+        self._blocks = np.zeros((n, E.N_BLOCK))
+        self._keys = np.zeros((n, E.N_KEYS), dtype=np.uint64)
+        self._rngs: list[np.random.Generator | None] = [None] * n
+        self._tasks: list[Any] = [None] * n
+        self._needs_reset = np.zeros(n, dtype=bool)
+        self._all = np.ones(n, dtype=bool)
+        self._started = False
+
+    # ---- episodes ---------------------------------------------------------------------------------------------
+    def _start_episode(self, i: int, seed: int | None, rec: np.ndarray, obs: np.ndarray) -> None:
+        """Exactly what UWManipEnv.reset does, for sub-env i."""
+        if seed is not None:
+            self._rngs[i], _ = seeding.np_random(int(seed))
+            seq = np.random.SeedSequence(int(seed))
+        else:
+            if self._rngs[i] is None:
+                self._rngs[i], _ = seeding.np_random()
+            seq = np.random.SeedSequence(int(self._rngs[i].integers(0, 2 ** 63)))
+        p = self._proto
+        block, keys, _, task = build_episode(p.params, p.nominal_model, p.disturbance, p.dt, p._cfg, p.task,
+                                             p.randomize, seq)
+        self._blocks[i] = block
+        self._keys[i] = keys
+        self._tasks[i] = task
+        E.reset_one(self._blocks[i], self._keys[i], rec, obs)
+
+    def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
+        if seed is None:
+            seeds = [None] * self.num_envs
+        elif isinstance(seed, (int, np.integer)):
+            seeds = [int(seed) + i for i in range(self.num_envs)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != self.num_envs:
+                raise ValueError(f"reset(seed=[...]) needs {self.num_envs} seeds, got {len(seeds)}")
+        recs = np.empty((self.num_envs, E.N_REC))
+        obs = np.empty((self.num_envs, self._proto.obs_layout.size), dtype=np.float32)
+        for i, s in enumerate(seeds):
+            self._start_episode(i, s, recs[i], obs[i])
+        self._needs_reset[:] = False
+        self._started = True
+        return obs, self._infos(recs, np.zeros(self.num_envs, dtype=bool))
+
+    def step(self, actions):
+        if not self._started:
+            raise RuntimeError("call reset() before step()")
+        a = np.asarray(actions)
+        if a.shape != (self.num_envs, 3):
+            raise ValueError(f"actions must have shape ({self.num_envs}, 3), got {a.shape}")
+        if a.dtype != np.float32 and a.dtype != np.float64:
+            if a.dtype.kind not in "biuf":
+                raise ValueError(f"actions must be numeric, got dtype {a.dtype}")
+            a = a.astype(np.float64)
+        if not np.all(np.isfinite(a)):
+            rows = np.nonzero(~np.all(np.isfinite(a), axis=1))[0]
+            raise ValueError(f"actions contain NaN or inf (sub-envs {rows.tolist()})")
+        n = self.num_envs
+        recs = np.empty((n, E.N_REC))
+        obs = np.empty((n, self._proto.obs_layout.size), dtype=np.float32)
+        status = np.zeros(n, dtype=np.int64)
+        restarting = self._needs_reset.copy()
+        active = ~restarting
+        kernel = E.step_batch if n >= PARALLEL_MIN_ENVS else E.step_batch_serial
+        kernel(self._blocks, self._keys, a, active, recs, obs, status)
+        for i in np.nonzero(restarting)[0]:             # NEXT_STEP autoreset: this step starts a new episode
+            self._start_episode(i, None, recs[i], obs[i])
+        terminated = (status == E.STATUS_DIVERGED) & active
+        truncated = np.zeros(n, dtype=bool)
+        if self.max_episode_steps is not None:
+            truncated = (self._blocks[:, E.B_STATE + E.S_K] >= self.max_episode_steps) & active & ~terminated
+        rewards = np.where(active, recs[:, E.R_REWARD], 0.0)
+        infos = self._infos(recs, terminated)
+        done = terminated | truncated
+        if self.autoreset_mode == AutoresetMode.NEXT_STEP:
+            self._needs_reset = done
+        elif done.any():                                 # SAME_STEP
+            infos["final_obs"] = np.array([obs[i].copy() if done[i] else None for i in range(n)], dtype=object)
+            infos["_final_obs"] = done.copy()
+            infos["final_info"] = self._infos(recs.copy(), terminated)
+            infos["_final_info"] = done.copy()
+            for i in np.nonzero(done)[0]:
+                self._start_episode(i, None, recs[i], obs[i])
+        return obs, rewards, terminated, truncated, infos
+
+    def _infos(self, recs: np.ndarray, diverged: np.ndarray) -> dict[str, np.ndarray]:
+        infos: dict[str, np.ndarray] = {}
+        for j, name in enumerate(INFO_VECTORS):
+            infos[name] = recs[:, 3 * j:3 * j + 3]
+        for name, col in zip(INFO_SCALARS, (E.R_TIME, E.R_PAYLOAD, E.R_COST_TRACK, E.R_COST_VEL, E.R_COST_EFFORT)):
+            infos[name] = -recs[:, col] if name.startswith("reward_") else recs[:, col]
+        infos["diverged"] = diverged
+        for name in list(infos):
+            infos["_" + name] = self._all
+        return infos
+
+    @property
+    def episode_tasks(self) -> list:
+        """The task of each sub-env's current episode."""
+        return list(self._tasks)
+
+    def close_extras(self, **kwargs) -> None:
+        self._proto.close()
