@@ -108,8 +108,8 @@ def paper_path(reading: str = "shoulder", d1: float = 0.5) -> PathTask:
     Args:
         reading: ``"shoulder"`` (default) measures the paper's z from the shoulder, z = d1 + 0.1 + 0.2 sin(0.1 t):
             the whole path is reachable. ``"literal"`` takes z in the base frame: the first 2.26 s lie outside
-            the workspace (by up to 7 mm) and are projected onto its boundary, where the arm is stretched out
-            (q3 near 0) and the joint reference rates are large.
+            the workspace (by up to 7 mm); points beyond 0.999 of the reach are projected onto that shell (so the
+            reference is clipped until t = 2.46 s), where the arm is almost stretched out (q3 = 0.09 rad).
         d1: column height [m].
     """
     if reading not in PATH_READINGS:
