@@ -464,3 +464,22 @@ def test_render_without_mode_returns_none():
     e.reset(seed=0)
     with pytest.warns(Warning):
         assert e.render() is None
+
+
+def test_info_layout_matches_the_kernel_record():
+    """record_to_info spells the record layout out for speed; it must agree with the kernel's offsets."""
+    from uwmanip_gym import _env_kernel as E
+    from uwmanip_gym.envs.uwmanip_env import INFO_VECTORS, record_to_info
+
+    offsets = {"q": E.R_Q, "qd": E.R_QD, "q_ref": E.R_QREF, "qd_ref": E.R_QDREF, "qdd_ref": E.R_QDDREF,
+               "ee_pos": E.R_EE, "ee_ref": E.R_EEREF, "current": E.R_CURRENT, "tau_dis": E.R_TAU_DIS,
+               "tau": E.R_TAU}
+    rec = np.arange(E.N_REC, dtype=float) + 0.5
+    info = record_to_info(rec, True)
+    assert list(offsets) == list(INFO_VECTORS)
+    for j, name in enumerate(INFO_VECTORS):
+        assert offsets[name] == 3 * j
+        np.testing.assert_array_equal(info[name], rec[offsets[name]:offsets[name] + 3])
+    assert info["t"] == rec[E.R_TIME] and info["payload_mass"] == rec[E.R_PAYLOAD]
+    assert info["reward_tracking"] == -rec[E.R_COST_TRACK] and info["reward_effort"] == -rec[E.R_COST_EFFORT]
+    assert info["reward_velocity"] == -rec[E.R_COST_VEL] and info["diverged"] is True

@@ -48,9 +48,11 @@ G_QD_MAX = 9                                # joint speed beyond which the state
 N_CFG = 10
 B_STATE = B_CFG + N_CFG
 S_X = 0                                     # q (3), qd (3)
-S_V = 6                                     # water velocity (3) [m/s]
+S_V = 6                                     # water velocity for the coming step (3) [m/s]
 S_K = 9                                     # step index
-N_STATE = 10
+S_TAU = 10                                  # torque that acted during the last step, noise included (3) [N m]
+S_V_LAST = 13                               # water velocity of the last step (3) [m/s]
+N_STATE = 16
 N_BLOCK = B_STATE + N_STATE
 
 # keys of the counter-based streams
@@ -80,12 +82,37 @@ def _splitmix(key, n):
 
 
 @njit(cache=True)
-def counter_normal(key, n):
-    """Standard normal number n of the stream with the given key (Box-Muller on two splitmix64 outputs)."""
+def counter_normal_pair(key, m):
+    """Normal numbers 2m and 2m + 1 of the stream with the given key (Box-Muller on splitmix64 outputs 2m, 2m + 1)."""
     scale = 1.0 / 9007199254740992.0         # 2^-53
-    u1 = (float(_splitmix(key, 2 * n) >> np.uint64(11)) + 0.5) * scale
-    u2 = float(_splitmix(key, 2 * n + 1) >> np.uint64(11)) * scale
-    return math.sqrt(-2.0 * math.log(u1)) * math.cos(2.0 * math.pi * u2)
+    u1 = (float(_splitmix(key, 2 * m) >> np.uint64(11)) + 0.5) * scale
+    u2 = float(_splitmix(key, 2 * m + 1) >> np.uint64(11)) * scale
+    r = math.sqrt(-2.0 * math.log(u1))
+    return r * math.cos(2.0 * math.pi * u2), r * math.sin(2.0 * math.pi * u2)
+
+
+@njit(cache=True)
+def counter_normal(key, n):
+    """Standard normal number n of the stream with the given key."""
+    z0, z1 = counter_normal_pair(key, n // 2)
+    return z0 if n % 2 == 0 else z1
+
+
+@njit(cache=True)
+def _normal3(key, m):
+    """Three normals from pairs 2m and 2m + 1 (normals 4m .. 4m + 2 of the stream)."""
+    z0, z1 = counter_normal_pair(key, 2 * m)
+    z2, _ = counter_normal_pair(key, 2 * m + 1)
+    return z0, z1, z2
+
+
+@njit(cache=True)
+def counter_uniforms(key, n):
+    """The first n uniform numbers on [0, 1) of the stream with the given key."""
+    out = np.empty(n)
+    for i in range(n):
+        out[i] = float(_splitmix(key, i) >> np.uint64(11)) / 9007199254740992.0
+    return out
 
 
 @njit(cache=True)
@@ -96,13 +123,13 @@ def _plant_row(block, k):
 
 
 @njit(cache=True)
-def _lumped_disturbance(block, plant, x, tau_true, tau_cmd, v, out):
-    """tau_dis = M_nom qdd + C_nom qd + D_nom(qd, still water) + G_nom - tau_cmd at the true qdd.
+def _lumped_disturbance(block, plant, x, st, rec):
+    """tau_dis = M_nom qdd + C_nom qd + D_nom(qd, still water) + G_nom - tau_cmd at the true qdd, written to rec.
 
-    That is: the torque the true plant adds to the nominal model, with the sign of eq. (10).
-    """
-    a1, a2, a3 = accelerations(plant, x[0], x[1], x[2], x[3], x[4], x[5],
-                               tau_true[0], tau_true[1], tau_true[2], v[0], v[1], v[2])
+    That is: the torque the true plant adds to the nominal model, with the sign of eq. (10), at the left limit
+    of the current time (the plant, torque and water velocity of the step that ended here)."""
+    a1, a2, a3 = accelerations(plant, x[0], x[1], x[2], x[3], x[4], x[5], st[S_TAU], st[S_TAU + 1], st[S_TAU + 2],
+                               st[S_V_LAST], st[S_V_LAST + 1], st[S_V_LAST + 2])
     nom = block[B_NOMINAL:B_NOMINAL + N_COEF]
     s1 = math.sin(x[0])
     c1 = math.cos(x[0])
@@ -116,69 +143,75 @@ def _lumped_disturbance(block, plant, x, tau_true, tau_cmd, v, out):
     h1, h2, h3 = coriolis_entries(nom, s2, c2, s3, c3, s23, c23, x[3], x[4], x[5])
     g2, g3 = gravity_entries(nom, c2, c23)
     f1, f2, f3 = hydro_entries(nom, s1, c1, s2, c2, s23, c23, x[3], x[4], x[5], 0.0, 0.0, 0.0)
-    out[0] = m11 * a1 + h1 - f1 - tau_cmd[0]
-    out[1] = m22 * a2 + m23 * a3 + h2 + g2 - f2 - tau_cmd[1]
-    out[2] = m23 * a2 + m33 * a3 + h3 + g3 - f3 - tau_cmd[2]
+    rec[R_TAU_DIS] = m11 * a1 + h1 - f1 - rec[R_TAU]
+    rec[R_TAU_DIS + 1] = m22 * a2 + m23 * a3 + h2 + g2 - f2 - rec[R_TAU + 1]
+    rec[R_TAU_DIS + 2] = m23 * a2 + m33 * a3 + h3 + g3 - f3 - rec[R_TAU + 2]
 
 
 @njit(cache=True)
-def _observe(block, keys, tau_cmd, a_sq, dis_plant, dis_tau, dis_v, rec, obs):
-    """Fill the record and the observation from the current state (at step index k).
-
-    tau_dis is evaluated at the left limit of t_k: with the plant, the acting torque (noise included) and the
-    water velocity that drove the step that ended here (dis_plant, dis_tau, dis_v)."""
+def _observe(block, keys, a_sq, rec, obs):
+    """Fill the record (rec[R_TAU] holds the commanded torque already) and the observation at step k."""
     st = block[B_STATE:B_STATE + N_STATE]
     cfg = block[B_CFG:B_CFG + N_CFG]
     exo = block[B_EXO:B_EXO + N_EXO]
     k = int(st[S_K])
     t = k * cfg[G_DT]
     x = st[S_X:S_X + 6]
-    v = st[S_V:S_V + 3]
+    plant = _plant_row(block, max(k - 1, 0))
     reference(block[B_NOMINAL:B_NOMINAL + N_COEF], block[B_TASK:B_TASK + N_TASK], t,
               rec[R_QREF:R_QREF + 9], rec[R_EEREF:R_EEREF + 3])
-    _lumped_disturbance(block, dis_plant, x, dis_tau, tau_cmd, dis_v, rec[R_TAU_DIS:R_TAU_DIS + 3])
+    _lumped_disturbance(block, plant, x, st, rec)
     e2 = 0.0
     ed2 = 0.0
     for i in range(3):
         rec[R_Q + i] = x[i]
         rec[R_QD + i] = x[3 + i]
-        rec[R_CURRENT + i] = v[i]
-        rec[R_TAU + i] = tau_cmd[i]
+        rec[R_CURRENT + i] = st[S_V + i]
         e = rec[R_QREF + i] - x[i]
         ed = rec[R_QDREF + i] - x[3 + i]
         e2 += e * e
         ed2 += ed * ed
-    rec[R_EE], rec[R_EE + 1], rec[R_EE + 2] = tip_position(dis_plant, x[0], x[1], x[2])
+    rec[R_EE], rec[R_EE + 1], rec[R_EE + 2] = tip_position(plant, x[0], x[1], x[2])
     rec[R_COST_TRACK] = cfg[G_W] * e2
     rec[R_COST_VEL] = cfg[G_W + 1] * ed2
     rec[R_COST_EFFORT] = cfg[G_W + 2] * a_sq
     rec[R_REWARD] = -(rec[R_COST_TRACK] + rec[R_COST_VEL] + rec[R_COST_EFFORT])
     rec[R_TIME] = t
     rec[R_PAYLOAD] = exo[E_PAYLOAD1] if k >= exo[E_EVENT] else exo[E_PAYLOAD0]
-    # observation: measured q (and qd), then the reference
-    j = 0
-    for i in range(3):
-        obs[j] = x[i] + exo[E_Q_NOISE] * counter_normal(keys[K_SENSOR], 6 * k + i)
-        j += 1
+    # observation: measured q (and qd), with sensor normals 6k .. 6k + 5; then the reference
+    key = keys[K_SENSOR]
+    n0, n1 = counter_normal_pair(key, 3 * k)
+    n2, n3 = counter_normal_pair(key, 3 * k + 1)
+    n4, n5 = counter_normal_pair(key, 3 * k + 2)
+    sq = exo[E_Q_NOISE]
+    obs[0] = x[0] + sq * n0
+    obs[1] = x[1] + sq * n1
+    obs[2] = x[2] + sq * n2
+    j = 3
     if cfg[G_FULL_OBS] != 0.0:
-        for i in range(3):
-            obs[j] = x[3 + i] + exo[E_QD_NOISE] * counter_normal(keys[K_SENSOR], 6 * k + 3 + i)
-            j += 1
+        sqd = exo[E_QD_NOISE]
+        obs[3] = x[3] + sqd * n3
+        obs[4] = x[4] + sqd * n4
+        obs[5] = x[5] + sqd * n5
+        j = 6
     for i in range(9):
-        obs[j] = rec[R_QREF + i]
-        j += 1
+        obs[j + i] = rec[R_QREF + i]
 
 
 @njit(cache=True)
 def reset_one(block, keys, rec, obs):
-    """Start the episode: draw the initial water velocity from the stationary law and observe step 0."""
+    """Start the episode: draw the initial water velocity from the stationary law and observe step 0
+    (tau_dis at t = 0 is the one for zero torque in the initial current)."""
     st = block[B_STATE:B_STATE + N_STATE]
     exo = block[B_EXO:B_EXO + N_EXO]
     st[S_K] = 0.0
+    z = _normal3(keys[K_CURRENT], 0)
     for i in range(3):
-        st[S_V + i] = exo[E_MU + i] + exo[E_SIG_STAT + i] * counter_normal(keys[K_CURRENT], i)
-    zero = np.zeros(3)
-    _observe(block, keys, zero, 0.0, _plant_row(block, 0), zero, st[S_V:S_V + 3].copy(), rec, obs)
+        st[S_V + i] = exo[E_MU + i] + exo[E_SIG_STAT + i] * z[i]
+        st[S_V_LAST + i] = st[S_V + i]
+        st[S_TAU + i] = 0.0
+        rec[R_TAU + i] = 0.0
+    _observe(block, keys, 0.0, rec, obs)
 
 
 @njit(cache=True)
@@ -191,35 +224,34 @@ def step_one(block, keys, action, rec, obs):
     cfg = block[B_CFG:B_CFG + N_CFG]
     exo = block[B_EXO:B_EXO + N_EXO]
     k = int(st[S_K])
-    tau_cmd = np.empty(3)
-    tau_true = np.empty(3)
+    # torque: clipped action times the limits, plus actuator noise (torque normals 4k .. 4k + 2)
+    w = _normal3(keys[K_TORQUE], k)
     a_sq = 0.0
     for i in range(3):
         a = min(1.0, max(-1.0, float(action[i])))
         a_sq += a * a
-        tau_cmd[i] = a * cfg[G_TLIM + i]
-        tau_true[i] = tau_cmd[i]
-        if exo[E_TAU_NOISE] > 0.0:
-            tau_true[i] += exo[E_TAU_NOISE] * counter_normal(keys[K_TORQUE], 3 * k + i)
+        rec[R_TAU + i] = a * cfg[G_TLIM + i]
+        st[S_TAU + i] = rec[R_TAU + i] + exo[E_TAU_NOISE] * w[i]
+        st[S_V_LAST + i] = st[S_V + i]
     x = st[S_X:S_X + 6]
-    x_old = x.copy()
-    plant = _plant_row(block, k)
-    v_step = st[S_V:S_V + 3].copy()
-    rk4(plant, x, tau_true, v_step, cfg[G_DT], int(cfg[G_NSUB]))
+    x0, x1, x2, x3, x4, x5 = x[0], x[1], x[2], x[3], x[4], x[5]
+    rk4(_plant_row(block, k), x, st[S_TAU], st[S_TAU + 1], st[S_TAU + 2],
+        st[S_V_LAST], st[S_V_LAST + 1], st[S_V_LAST + 2], cfg[G_DT], int(cfg[G_NSUB]))
     status = STATUS_OK
     for i in range(6):
         limit = cfg[G_QD_MAX] if i >= 3 else Q_MAX
         if not abs(x[i]) <= limit:                # also catches NaN
             status = STATUS_DIVERGED
-    if status == STATUS_DIVERGED:
-        x[:] = x_old                          # keep the last finite state; the episode terminates
-    # Gauss-Markov water velocity, exact AR(1) discretisation; innovation k drives v_k -> v_{k+1}
+    if status == STATUS_DIVERGED:                 # keep the last finite state; the episode terminates
+        x[0], x[1], x[2], x[3], x[4], x[5] = x0, x1, x2, x3, x4, x5
+    # Gauss-Markov water velocity, exact AR(1) discretisation; current normals 4(k+1) .. 4(k+1) + 2 drive
+    # v_k -> v_(k+1) (normals 0 .. 2 drew v_0)
+    z = _normal3(keys[K_CURRENT], k + 1)
     for i in range(3):
         mu = exo[E_MU + i]
-        st[S_V + i] = (mu + exo[E_PHI] * (st[S_V + i] - mu)
-                       + exo[E_SIG_INNOV + i] * counter_normal(keys[K_CURRENT], 3 * (k + 1) + i))
+        st[S_V + i] = mu + exo[E_PHI] * (st[S_V + i] - mu) + exo[E_SIG_INNOV + i] * z[i]
     st[S_K] = k + 1
-    _observe(block, keys, tau_cmd, a_sq, plant, tau_true, v_step, rec, obs)
+    _observe(block, keys, a_sq, rec, obs)
     return status
 
 

@@ -179,11 +179,9 @@ def accelerations(c, q1, q2, q3, qd1, qd2, qd3, t1, t2, t3, vx, vy, vz):
 
 
 @njit(cache=True)
-def rk4(c, x, tau, v, dt, nsub):
-    """Advance x = (q, qd) in place by dt with nsub classical RK4 steps; tau and the water velocity v held."""
+def rk4(c, x, t1, t2, t3, vx, vy, vz, dt, nsub):
+    """Advance x = (q, qd) in place by dt with nsub classical RK4 steps; torque and water velocity held."""
     h = dt / nsub
-    t1, t2, t3 = tau[0], tau[1], tau[2]
-    vx, vy, vz = v[0], v[1], v[2]
     q1, q2, q3, w1, w2, w3 = x[0], x[1], x[2], x[3], x[4], x[5]
     for _ in range(nsub):
         a1, a2, a3 = accelerations(c, q1, q2, q3, w1, w2, w3, t1, t2, t3, vx, vy, vz)

@@ -15,7 +15,10 @@ stream                what it draws
 ``task``              the random start, goal or path of the randomised tasks (see tasks.py)
 ====================  ==========================================================================================
 
-None of them ever sees an action, so two policies run on one seed meet identical disturbances.
+Every stream is keyed by one word of the seed sequence's state: the reset-time draws are the first uniforms of
+a counter-based stream (splitmix64 of key and index), the in-episode signals its normals (see _env_kernel), and
+the random tasks a numpy generator seeded with the ``task`` key. None of them ever sees an action, so two
+policies run on one seed meet identical disturbances.
 """
 
 from __future__ import annotations
@@ -28,7 +31,8 @@ import numpy as np
 
 from uwmanip_gym.params import ArmParams
 
-__all__ = ["DisturbanceConfig", "EpisodeDraw", "PROFILES", "draw_episode", "resolve_disturbance", "sample_plant"]
+__all__ = ["DisturbanceConfig", "EpisodeDraw", "PROFILES", "draw_episode", "plant_changes", "resolve_disturbance",
+           "sample_plant"]
 
 STREAMS = ("plant", "payload", "current_mean", "task", "current", "torque", "sensor")
 
@@ -135,55 +139,80 @@ def resolve_disturbance(disturbance) -> DisturbanceConfig:
     raise ValueError(f"disturbance must be one of {sorted(PROFILES)} or a DisturbanceConfig, got {disturbance!r}")
 
 
-def sample_plant(params: ArmParams, config: DisturbanceConfig, rng: np.random.Generator) -> ArmParams:
-    """Draw the true plant of an episode around the nominal params (the geometry is known exactly)."""
-    def scale(delta: float) -> float:
-        return float(rng.uniform(1.0 - delta, 1.0 + delta))
+PLANT_DRAWS = 6      # uniforms per plant draw: density, Ca, Cd, Cf, linear damping, payload
 
-    # one draw per factor, always in the same order, so that a profile change does not shift other draws
-    density = scale(config.mass_uncertainty)
-    ca, cd, cf, lin = (scale(config.hydro_uncertainty) for _ in range(4))
-    payload = float(rng.uniform(*config.payload_range))
-    return dataclasses.replace(
-        params,
-        density=params.density * density,
-        added_mass_coefficient=params.added_mass_coefficient * ca,
-        drag_coefficient=params.drag_coefficient * cd,
-        skin_friction_coefficient=params.skin_friction_coefficient * cf,
-        linear_damping=params.linear_damping * lin,
-        payload_mass=params.payload_mass + payload,
-    )
+
+def plant_changes(params: ArmParams, config: DisturbanceConfig, u) -> dict[str, float]:
+    """The true plant's values of the uncertain ArmParams fields, from PLANT_DRAWS uniforms on [0, 1)."""
+    u = np.asarray(u, dtype=float)
+    if u.shape != (PLANT_DRAWS,):
+        raise ValueError(f"plant_changes needs {PLANT_DRAWS} uniforms, got shape {u.shape}")
+
+    def scale(delta: float, x: float) -> float:
+        return 1.0 + delta * (2.0 * x - 1.0)
+
+    mu, hy = config.mass_uncertainty, config.hydro_uncertainty
+    lo, hi = config.payload_range
+    return {
+        "density": params.density * scale(mu, u[0]),
+        "added_mass_coefficient": params.added_mass_coefficient * scale(hy, u[1]),
+        "drag_coefficient": params.drag_coefficient * scale(hy, u[2]),
+        "skin_friction_coefficient": params.skin_friction_coefficient * scale(hy, u[3]),
+        "linear_damping": params.linear_damping * scale(hy, u[4]),
+        "payload_mass": params.payload_mass + lo + (hi - lo) * float(u[5]),
+    }
+
+
+def sample_plant(params: ArmParams, config: DisturbanceConfig, rng: np.random.Generator) -> ArmParams:
+    """Draw a true plant around the nominal params (the geometry is known exactly): each uncertain factor
+    uniform in [1 - delta, 1 + delta], the payload uniform in ``payload_range``."""
+    return dataclasses.replace(params, **plant_changes(params, config, rng.random(PLANT_DRAWS)))
 
 
 @dataclass(frozen=True)
 class EpisodeDraw:
     """One realisation of the exogenous randomness of an episode."""
 
-    plant: ArmParams                  # true plant at the start
-    plant_after_event: ArmParams      # true plant after the payload change (== plant if none)
-    event_step: int                   # control step from which plant_after_event applies
+    plant_changes: dict[str, float]   # the true plant at the start: ArmParams fields that differ from nominal
+    payload_after_event: float        # payload from event_step on [kg] (== the start's if there is no event)
+    event_step: int                   # control step from which the payload changes
     mean_current: np.ndarray          # mean water velocity, world frame [m/s]
     keys: np.ndarray                  # uint64 keys of the counter-based streams (current, torque, sensor)
-    task_rng: np.random.Generator     # stream for the task's own random draws
+    task_key: int                     # key of the task's own stream
+
+    def plant(self, params: ArmParams, after_event: bool = False) -> ArmParams:
+        """The true plant as ArmParams (built on demand; the env's kernels use coefficients directly)."""
+        changes = dict(self.plant_changes)
+        if after_event:
+            changes["payload_mass"] = self.payload_after_event
+        return dataclasses.replace(params, **changes)
+
+    def task_rng(self) -> np.random.Generator:
+        """A generator on the task's stream (for the randomised tasks)."""
+        return np.random.default_rng(self.task_key)
 
 
 def draw_episode(params: ArmParams, config: DisturbanceConfig, dt: float, seed_seq: np.random.SeedSequence,
                  ) -> EpisodeDraw:
-    """Draw everything exogenous about one episode from its seed sequence (see the module docstring)."""
-    children = dict(zip(STREAMS, seed_seq.spawn(len(STREAMS))))
-    rng = {name: np.random.default_rng(children[name]) for name in ("plant", "payload", "current_mean", "task")}
-    plant = sample_plant(params, config, rng["plant"])
-    happens = rng["payload"].uniform() < config.payload_change_probability
-    t_event = rng["payload"].uniform(*config.payload_change_window)
-    added = rng["payload"].uniform(*config.payload_change_mass)
-    if happens and added != 0.0:
-        after = dataclasses.replace(plant, payload_mass=max(0.0, plant.payload_mass + added))
+    """Draw everything exogenous about one episode from its seed sequence (see the module docstring).
+
+    Each stream's key is one word of ``seed_seq.generate_state``; the reset-time draws are the first uniforms of
+    the counter-based streams of their keys (cheap: an autoresetting batch of thousands of arms resets often)."""
+    from uwmanip_gym._env_kernel import counter_uniforms
+
+    key = dict(zip(STREAMS, seed_seq.generate_state(len(STREAMS), np.uint64)))
+    changes = plant_changes(params, config, counter_uniforms(key["plant"], PLANT_DRAWS))
+    u_happens, u_time, u_mass = counter_uniforms(key["payload"], 3)
+    added = config.payload_change_mass[0] + (config.payload_change_mass[1] - config.payload_change_mass[0]) * u_mass
+    if u_happens < config.payload_change_probability and added != 0.0:
+        t_event = config.payload_change_window[0] + (
+            config.payload_change_window[1] - config.payload_change_window[0]) * u_time
+        payload_after = max(0.0, changes["payload_mass"] + added)
         event_step = int(math.ceil(t_event / dt - 1e-9))
     else:
-        after = plant
+        payload_after = changes["payload_mass"]
         event_step = np.iinfo(np.int32).max
-    heading = rng["current_mean"].uniform(0.0, 2.0 * math.pi)
+    heading = 2.0 * math.pi * counter_uniforms(key["current_mean"], 1)[0]
     mean = config.current_speed * np.array([math.cos(heading), math.sin(heading), 0.0])
-    keys = np.array([children[name].generate_state(1, np.uint64)[0] for name in ("current", "torque", "sensor")],
-                    dtype=np.uint64)
-    return EpisodeDraw(plant, after, event_step, mean, keys, rng["task"])
+    keys = np.array([key["current"], key["torque"], key["sensor"]], dtype=np.uint64)
+    return EpisodeDraw(changes, payload_after, event_step, mean, keys, int(key["task"]))

@@ -22,16 +22,27 @@ __all__ = ["ArmModel", "coefficients"]
 ELBOW_BRANCHES = {"down": 1.0, "up": -1.0}
 
 
-def coefficients(params: ArmParams) -> np.ndarray:
-    """Pack the integrals of the mass, buoyancy and drag distribution that the kernels need."""
+def coefficients(params: ArmParams, **changes: float) -> np.ndarray:
+    """Pack the integrals of the mass, buoyancy and drag distribution that the kernels need.
+
+    ``changes`` override scalar fields of params (the env's fast path for an episode's plant; the values are
+    already validated draws, so no ArmParams is built)."""
+    p = {"density": params.density, "payload_mass": params.payload_mass, "fluid_density": params.fluid_density,
+         "gravity": params.gravity, "added_mass_coefficient": params.added_mass_coefficient,
+         "drag_coefficient": params.drag_coefficient, "skin_friction_coefficient": params.skin_friction_coefficient,
+         "linear_damping": params.linear_damping}
+    unknown = set(changes) - set(p)
+    if unknown:
+        raise ValueError(f"coefficients() can change only {sorted(p)}, got {sorted(unknown)}")
+    p.update(changes)
     d1, L2, L3 = params.lengths
     r1, r2, r3 = params.radii
-    m1, m2, m3 = params.masses
-    _, V2, V3 = params.volumes
-    rho = params.fluid_density
-    ca = params.added_mass_coefficient
-    mp = params.payload_mass
-    g = params.gravity
+    V1, V2, V3 = params.volumes
+    m1, m2, m3 = (p["density"] * v for v in (V1, V2, V3))
+    rho = p["fluid_density"]
+    ca = p["added_mass_coefficient"]
+    mp = p["payload_mass"]
+    g = p["gravity"]
     mu_n2 = m2 / L2 + ca * rho * math.pi * r2 * r2      # normal mass per length: rigid + added
     mu_n3 = m3 / L3 + ca * rho * math.pi * r3 * r3
     w2 = m2 - rho * V2                                   # weight minus buoyancy, as a mass
@@ -48,12 +59,12 @@ def coefficients(params: ArmParams) -> np.ndarray:
     c[K.C_A0] = m3 + mp
     c[K.C_G2] = g * (0.5 * w2 * L2 + (w3 + mp) * L2)
     c[K.C_G3] = g * (0.5 * w3 * L3 + mp * L3)
-    c[K.C_KD2] = rho * params.drag_coefficient * r2
-    c[K.C_KD3] = rho * params.drag_coefficient * r3
-    c[K.C_KF2] = math.pi * rho * params.skin_friction_coefficient * r2
-    c[K.C_KF3] = math.pi * rho * params.skin_friction_coefficient * r3
-    c[K.C_KL] = rho * params.linear_damping
-    c[K.C_KCOL] = math.pi * rho * params.skin_friction_coefficient * d1 * r1 ** 4
+    c[K.C_KD2] = rho * p["drag_coefficient"] * r2
+    c[K.C_KD3] = rho * p["drag_coefficient"] * r3
+    c[K.C_KF2] = math.pi * rho * p["skin_friction_coefficient"] * r2
+    c[K.C_KF3] = math.pi * rho * p["skin_friction_coefficient"] * r3
+    c[K.C_KL] = rho * p["linear_damping"]
+    c[K.C_KCOL] = math.pi * rho * p["skin_friction_coefficient"] * d1 * r1 ** 4
     return c
 
 

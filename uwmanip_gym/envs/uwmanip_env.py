@@ -135,7 +135,8 @@ class UWManipEnv(gym.Env):
         cfg[E.G_W:E.G_W + 3] = weights
         cfg[E.G_FULL_OBS] = 0.0 if encoder_only else 1.0
         cfg[E.G_QD_MAX] = float(max_joint_speed)
-        self._cfg = cfg
+        self._block_template = self._make_block_template(cfg)
+        self._fixed_task = (self.task.vector(self.nominal_model), self.task.initial_q(self.nominal_model))
         self._block: np.ndarray | None = None
         self._keys = np.zeros(E.N_KEYS, dtype=np.uint64)
         self._draw = None
@@ -156,6 +157,49 @@ class UWManipEnv(gym.Env):
             return paper_path(path, d1=self.params.lengths[0])
         raise ValueError(f"task must be one of {TASK_NAMES} or a SetpointTask/PathTask, got {task!r}")
 
+    def _new_episode(self, seq: np.random.SeedSequence):
+        """Draw one episode from its seed sequence and pack it into a kernel block (the vector env calls this
+        too, so both run identical episodes). Returns (block, stream keys, episode state, task)."""
+        draw = draw_episode(self.params, self.disturbance, self.dt, seq)
+        if self.randomize:
+            task = (random_setpoint(draw.task_rng(), self.task.duration) if isinstance(self.task, SetpointTask)
+                    else random_path(draw.task_rng(), self.nominal_model, self.task.duration))
+            task_vector, q0 = task.vector(self.nominal_model), task.initial_q(self.nominal_model)
+        else:
+            task, (task_vector, q0) = self.task, self._fixed_task
+        block = self._block_template.copy()
+        block[E.B_PLANT0:E.B_PLANT0 + K.N_COEF] = coefficients(self.params, **draw.plant_changes)
+        if draw.payload_after_event != draw.plant_changes["payload_mass"]:
+            block[E.B_PLANT1:E.B_PLANT1 + K.N_COEF] = coefficients(
+                self.params, **{**draw.plant_changes, "payload_mass": draw.payload_after_event})
+        else:
+            block[E.B_PLANT1:E.B_PLANT1 + K.N_COEF] = block[E.B_PLANT0:E.B_PLANT0 + K.N_COEF]
+        block[E.B_TASK:E.B_TASK + K.N_TASK] = task_vector
+        exo = block[E.B_EXO:E.B_EXO + E.N_EXO]
+        exo[E.E_EVENT] = draw.event_step
+        exo[E.E_MU:E.E_MU + 3] = draw.mean_current
+        exo[E.E_PAYLOAD0] = draw.plant_changes["payload_mass"]
+        exo[E.E_PAYLOAD1] = draw.payload_after_event
+        block[E.B_STATE + E.S_X:E.B_STATE + E.S_X + 3] = q0
+        return block, draw.keys.copy(), _EpisodeState(self.params, draw), task
+
+    def _make_block_template(self, cfg: np.ndarray) -> np.ndarray:
+        """The parts of a block that are the same in every episode: nominal model, noise laws, settings."""
+        config = self.disturbance
+        block = np.zeros(E.N_BLOCK)
+        block[E.B_NOMINAL:E.B_NOMINAL + K.N_COEF] = self.nominal_model.coefficients
+        exo = block[E.B_EXO:E.B_EXO + E.N_EXO]
+        phi = math.exp(-self.dt / config.current_time_constant)
+        stat = np.array([config.current_std, config.current_std, config.current_vertical_std])
+        exo[E.E_PHI] = phi
+        exo[E.E_SIG_STAT:E.E_SIG_STAT + 3] = stat
+        exo[E.E_SIG_INNOV:E.E_SIG_INNOV + 3] = stat * math.sqrt(1.0 - phi * phi)
+        exo[E.E_TAU_NOISE] = config.torque_noise_std
+        exo[E.E_Q_NOISE] = config.q_noise_std
+        exo[E.E_QD_NOISE] = config.qd_noise_std
+        block[E.B_CFG:E.B_CFG + E.N_CFG] = cfg
+        return block
+
     # ---- gymnasium API ----------------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
@@ -163,8 +207,7 @@ class UWManipEnv(gym.Env):
             seq = np.random.SeedSequence(seed)
         else:
             seq = np.random.SeedSequence(int(self.np_random.integers(0, 2 ** 63)))
-        self._block, self._keys, self._draw, self._episode_task = build_episode(
-            self.params, self.nominal_model, self.disturbance, self.dt, self._cfg, self.task, self.randomize, seq)
+        self._block, self._keys, self._draw, self._episode_task = self._new_episode(seq)
         rec = np.empty(E.N_REC)
         obs = np.empty(self.obs_layout.size, dtype=np.float32)
         E.reset_one(self._block, self._keys, rec, obs)
@@ -176,7 +219,7 @@ class UWManipEnv(gym.Env):
 
     def step(self, action):
         a = action if type(action) is np.ndarray else np.asarray(action)
-        if a.shape != (3,) or (a.dtype != np.float32 and a.dtype != np.float64):
+        if a.shape != (3,) or a.dtype not in FLOAT_DTYPES:
             a = _checked_action(a)
         if self._block is None:
             raise RuntimeError("call reset() before step()")
@@ -198,8 +241,7 @@ class UWManipEnv(gym.Env):
         """The true plant in effect now (it changes when the payload does). Never for controllers."""
         if self._draw is None:
             raise RuntimeError("call reset() first: the plant is drawn per episode")
-        k = self._block[E.B_STATE + E.S_K]
-        return self._draw.plant_after_model if k >= self._draw.event_step else self._draw.plant_model
+        return self._draw.plant(int(self._block[E.B_STATE + E.S_K]))
 
     @property
     def episode_task(self) -> SetpointTask | PathTask:
@@ -228,46 +270,19 @@ class UWManipEnv(gym.Env):
             self._renderer = None
 
 
-class _Draw:
-    """What an episode drew: the plant models and the event step (kept for ``env.plant``)."""
+class _EpisodeState:
+    """What an episode drew, kept for ``env.plant`` (whose models are built only when asked for)."""
 
-    def __init__(self, draw):
-        self.plant_model = ArmModel(draw.plant)
-        self.plant_after_model = ArmModel(draw.plant_after_event) if draw.plant_after_event is not draw.plant \
-            else self.plant_model
-        self.event_step = draw.event_step
+    def __init__(self, params: ArmParams, draw):
+        self.params = params
+        self.draw = draw
+        self._models: dict[bool, ArmModel] = {}
 
-
-def build_episode(params: ArmParams, nominal: ArmModel, config: DisturbanceConfig, dt: float, cfg: np.ndarray,
-                  task, randomize: bool, seq: np.random.SeedSequence):
-    """Draw one episode from its seed sequence and pack it into a kernel block (shared with the vector env)."""
-    draw = draw_episode(params, config, dt, seq)
-    if randomize:
-        task = (random_setpoint(draw.task_rng, task.duration) if isinstance(task, SetpointTask)
-                else random_path(draw.task_rng, nominal, task.duration))
-    block = np.zeros(E.N_BLOCK)
-    block[E.B_PLANT0:E.B_PLANT0 + K.N_COEF] = coefficients(draw.plant)
-    block[E.B_PLANT1:E.B_PLANT1 + K.N_COEF] = (coefficients(draw.plant_after_event)
-                                               if draw.plant_after_event is not draw.plant
-                                               else block[E.B_PLANT0:E.B_PLANT0 + K.N_COEF])
-    block[E.B_NOMINAL:E.B_NOMINAL + K.N_COEF] = nominal.coefficients
-    block[E.B_TASK:E.B_TASK + K.N_TASK] = task.vector(nominal)
-    exo = block[E.B_EXO:E.B_EXO + E.N_EXO]
-    exo[E.E_EVENT] = draw.event_step
-    exo[E.E_MU:E.E_MU + 3] = draw.mean_current
-    phi = math.exp(-dt / config.current_time_constant)
-    stat = np.array([config.current_std, config.current_std, config.current_vertical_std])
-    exo[E.E_PHI] = phi
-    exo[E.E_SIG_STAT:E.E_SIG_STAT + 3] = stat
-    exo[E.E_SIG_INNOV:E.E_SIG_INNOV + 3] = stat * math.sqrt(1.0 - phi * phi)
-    exo[E.E_TAU_NOISE] = config.torque_noise_std
-    exo[E.E_Q_NOISE] = config.q_noise_std
-    exo[E.E_QD_NOISE] = config.qd_noise_std
-    exo[E.E_PAYLOAD0] = draw.plant.payload_mass
-    exo[E.E_PAYLOAD1] = draw.plant_after_event.payload_mass
-    block[E.B_CFG:E.B_CFG + E.N_CFG] = cfg
-    block[E.B_STATE + E.S_X:E.B_STATE + E.S_X + 3] = task.initial_q(nominal)
-    return block, draw.keys.copy(), _Draw(draw), task
+    def plant(self, step: int) -> ArmModel:
+        after = step >= self.draw.event_step
+        if after not in self._models:
+            self._models[after] = ArmModel(self.draw.plant(self.params, after_event=after))
+        return self._models[after]
 
 
 def _checked_action(a: np.ndarray) -> np.ndarray:
@@ -279,17 +294,15 @@ def _checked_action(a: np.ndarray) -> np.ndarray:
     return a.astype(np.float64)
 
 
+FLOAT_DTYPES = (np.dtype(np.float32), np.dtype(np.float64))
 INFO_VECTORS = ("q", "qd", "q_ref", "qd_ref", "qdd_ref", "ee_pos", "ee_ref", "current", "tau_dis", "tau")
 
 
 def record_to_info(rec: np.ndarray, diverged: bool) -> dict[str, Any]:
-    """The info dict of a step record (views into rec, which is fresh every step)."""
-    info = dict(zip(INFO_VECTORS, rec[:E.R_COST_TRACK].reshape(-1, 3)))
+    """The info dict of a step record (views into rec, which is fresh every step; one literal for speed, in
+    the order of INFO_VECTORS and the record layout of _env_kernel)."""
     cost_track, cost_vel, cost_effort, _, t, payload = rec[E.R_COST_TRACK:].tolist()
-    info["t"] = t
-    info["payload_mass"] = payload
-    info["reward_tracking"] = -cost_track
-    info["reward_velocity"] = -cost_vel
-    info["reward_effort"] = -cost_effort
-    info["diverged"] = diverged
-    return info
+    return {"q": rec[0:3], "qd": rec[3:6], "q_ref": rec[6:9], "qd_ref": rec[9:12], "qdd_ref": rec[12:15],
+            "ee_pos": rec[15:18], "ee_ref": rec[18:21], "current": rec[21:24], "tau_dis": rec[24:27],
+            "tau": rec[27:30], "t": t, "payload_mass": payload, "reward_tracking": -cost_track,
+            "reward_velocity": -cost_vel, "reward_effort": -cost_effort, "diverged": diverged}

@@ -14,7 +14,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from uwmanip_gym import _env_kernel as E
-from uwmanip_gym.envs.uwmanip_env import INFO_VECTORS, UWManipEnv, build_episode
+from uwmanip_gym.envs.uwmanip_env import INFO_VECTORS, UWManipEnv
 
 __all__ = ["UWManipVectorEnv"]
 
@@ -88,9 +88,7 @@ class UWManipVectorEnv(VectorEnv):
             if self._rngs[i] is None:
                 self._rngs[i], _ = seeding.np_random()
             seq = np.random.SeedSequence(int(self._rngs[i].integers(0, 2 ** 63)))
-        p = self._proto
-        block, keys, _, task = build_episode(p.params, p.nominal_model, p.disturbance, p.dt, p._cfg, p.task,
-                                             p.randomize, seq)
+        block, keys, _, task = self._proto._new_episode(seq)
         self._blocks[i] = block
         self._keys[i] = keys
         self._tasks[i] = task
