@@ -44,7 +44,8 @@ class UWManipSB3VecEnv(VecEnv):
         obs, rewards, terminated, truncated, infos = self.venv.step(self._actions)
         dones = terminated | truncated
         out: list[dict[str, Any]] = [{k: infos[k][i] for k in self.info_keys} for i in range(self.num_envs)]
-        for i in np.nonzero(dones)[0]:
+        for i in np.nonzero(dones)[0]:                      # a finished episode reports its last step
+            out[i] = {k: infos["final_info"][k][i] for k in self.info_keys}
             out[i]["terminal_observation"] = infos["final_obs"][i]
             out[i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
         return obs, rewards.astype(np.float32), dones, out

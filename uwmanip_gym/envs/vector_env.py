@@ -136,31 +136,38 @@ class UWManipVectorEnv(VectorEnv):
             self._start_episode(i, None, recs[i], obs[i])
         terminated = (status == E.STATUS_DIVERGED) & active
         truncated = np.zeros(n, dtype=bool)
-        if self.max_episode_steps is not None:
-            truncated = (self._blocks[:, E.B_STATE + E.S_K] >= self.max_episode_steps) & active & ~terminated
+        if self.max_episode_steps is not None:              # as TimeLimit: may coincide with termination
+            truncated = (self._blocks[:, E.B_STATE + E.S_K] >= self.max_episode_steps) & active
         rewards = np.where(active, recs[:, E.R_REWARD], 0.0)
-        infos = self._infos(recs, terminated)
         done = terminated | truncated
         if self.autoreset_mode == AutoresetMode.NEXT_STEP:
             self._needs_reset = done
-        elif done.any():                                 # SAME_STEP
-            infos["final_obs"] = np.array([obs[i].copy() if done[i] else None for i in range(n)], dtype=object)
-            infos["_final_obs"] = done.copy()
-            infos["final_info"] = self._infos(recs.copy(), terminated)
-            infos["_final_info"] = done.copy()
-            for i in np.nonzero(done)[0]:
-                self._start_episode(i, None, recs[i], obs[i])
+            return obs, rewards, terminated, truncated, self._infos(recs, terminated)
+        if not done.any():
+            return obs, rewards, terminated, truncated, self._infos(recs, terminated)
+        # SAME_STEP: the done rows start their next episode now; their last step goes to final_obs/final_info
+        final_obs = np.full(n, None, dtype=object)
+        for i in np.nonzero(done)[0]:
+            final_obs[i] = obs[i].copy()
+        final_info = self._infos(recs.copy(), terminated, mask=done)
+        for i in np.nonzero(done)[0]:
+            self._start_episode(i, None, recs[i], obs[i])
+        infos = self._infos(recs, terminated & ~done)
+        infos["final_obs"], infos["_final_obs"] = final_obs, done.copy()
+        infos["final_info"], infos["_final_info"] = final_info, done.copy()
         return obs, rewards, terminated, truncated, infos
 
-    def _infos(self, recs: np.ndarray, diverged: np.ndarray) -> dict[str, np.ndarray]:
+    def _infos(self, recs: np.ndarray, diverged: np.ndarray, mask: np.ndarray | None = None) -> dict:
+        """Gymnasium's dict-of-arrays infos of a batch of step records, with "_key" masks (default: all)."""
         infos: dict[str, np.ndarray] = {}
         for j, name in enumerate(INFO_VECTORS):
             infos[name] = recs[:, 3 * j:3 * j + 3]
         for name, col in zip(INFO_SCALARS, (E.R_TIME, E.R_PAYLOAD, E.R_COST_TRACK, E.R_COST_VEL, E.R_COST_EFFORT)):
             infos[name] = -recs[:, col] if name.startswith("reward_") else recs[:, col]
         infos["diverged"] = diverged
+        mask = self._all if mask is None else mask
         for name in list(infos):
-            infos["_" + name] = self._all
+            infos["_" + name] = mask
         return infos
 
     @property
