@@ -98,7 +98,7 @@ def main() -> None:
     res["uwmanip_single"] = single_rate(ENV_ID, steps, repeats)
     res["uwmanip_single_none"] = single_rate(ENV_ID, steps, repeats, disturbance="none")
     res["reacher_sync64"] = vector_rate(
-        lambda n: gym.make_vec("Reacher-v5", num_envs=n, vectorization_mode="sync"), 64, max(20, steps // 1000),
+        lambda n: gym.make_vec("Reacher-v5", num_envs=n, vectorization_mode="sync"), 64, max(50, steps // 150),
         repeats)
     for n in sizes:
         res[f"uwmanip_vec{n}"] = vector_rate(
