@@ -7,7 +7,8 @@ Measures, with the "paper" disturbances on (the default):
 * steps/s of the single env through gym.make against Reacher-v5 through gym.make;
 * env-steps/s of the native batched env (gym.make_vec, vector_entry_point) at N = 1 ... 16384 against Reacher-v5
   in gymnasium's SyncVectorEnv (whose throughput hardly depends on N; measured at N = 64);
-* import time of uwmanip_gym, and the latency of the first reset + step in a fresh process (numba's cache warm).
+* import time of uwmanip_gym, and the latency of the first reset + step in a fresh process, with numba's cache
+  warm and with an empty cache (the one-off compilation after installing).
 Actions are pre-sampled; every figure is the best of several repeats, and ratios are taken within the run.
 """
 
@@ -18,6 +19,7 @@ import json
 import os
 import subprocess
 import sys
+import tempfile
 import time
 
 import gymnasium as gym
@@ -70,12 +72,17 @@ def vector_rate(make, num_envs: int, steps: int, repeats: int) -> float:
     return rate
 
 
-def subprocess_seconds(code: str, repeats: int = 3) -> float:
-    """Best wall time of running code in a fresh interpreter (minus the interpreter's own start)."""
+def subprocess_seconds(code: str, repeats: int = 3, cold: bool = False) -> float:
+    """Best wall time of running code in a fresh interpreter (minus the interpreter's own start); ``cold`` gives
+    numba an empty cache folder of its own each time (the user's cache is not touched)."""
     def wall(c):
-        t = time.perf_counter()
-        subprocess.run([sys.executable, "-c", c], check=True, env={**os.environ, "PYTHONWARNINGS": "ignore"})
-        return time.perf_counter() - t
+        env = {**os.environ, "PYTHONWARNINGS": "ignore"}
+        with tempfile.TemporaryDirectory() as cache:
+            if cold:
+                env["NUMBA_CACHE_DIR"] = cache
+            t = time.perf_counter()
+            subprocess.run([sys.executable, "-c", c], check=True, env=env)
+            return time.perf_counter() - t
     base = min(wall("pass") for _ in range(repeats))
     return min(wall(code) for _ in range(repeats)) - base
 
@@ -90,9 +97,10 @@ def main() -> None:
 
     res: dict[str, float] = {}
     res["import_s"] = subprocess_seconds("import uwmanip_gym")
-    res["first_step_s"] = subprocess_seconds(
-        "import gymnasium as gym, uwmanip_gym, numpy as np, time; t = time.perf_counter(); "
-        f"e = gym.make('{ENV_ID}'); e.reset(seed=0); e.step(np.zeros(3, np.float32))") - res["import_s"]
+    first_step = ("import gymnasium as gym, uwmanip_gym, numpy as np; "
+                  f"e = gym.make('{ENV_ID}'); e.reset(seed=0); e.step(np.zeros(3, np.float32))")
+    res["first_step_s"] = subprocess_seconds(first_step) - res["import_s"]
+    res["first_step_cold_s"] = subprocess_seconds(first_step, repeats=1, cold=True) - res["import_s"]
 
     res["reacher_single"] = single_rate("Reacher-v5", steps // 3, repeats)
     res["uwmanip_single"] = single_rate(ENV_ID, steps, repeats)
@@ -118,7 +126,8 @@ def main() -> None:
         print(f"| batched N = {n}, env-steps/s (Reacher: SyncVectorEnv N = 64) | {rate:,.0f} | "
               f"{res['reacher_sync64']:,.0f} | {rate / res['reacher_sync64']:.1f}x |")
     print(f"\nimport uwmanip_gym: {res['import_s']:.2f} s; first make + reset + step in a fresh process "
-          f"(warm numba cache): {res['first_step_s']:.2f} s")
+          f"(warm numba cache): {res['first_step_s']:.2f} s; the same with an empty numba cache (compiling): "
+          f"{res['first_step_cold_s']:.1f} s")
     if args.json:
         with open(args.json, "w") as f:
             json.dump(res, f, indent=1)
