@@ -1,1 +1,9 @@
-"""RL agents (Stable-Baselines3) for uwmanip-gym, and the ``uwmanip`` command line."""
+"""RL agents (Stable-Baselines3) for uwmanip-gym, and the ``uwmanip`` command line.
+
+``agents.PRETRAINED`` lists the shipped agents by ``(env_id, algo)``; ``agents.load_pretrained(env_id, algo)``
+returns one as a policy with ``predict`` and ``reset``. Training: ``uwmanip train`` (agents/train.py).
+"""
+
+from agents.pretrained import PRETRAINED, load_pretrained
+
+__all__ = ["PRETRAINED", "load_pretrained"]

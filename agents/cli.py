@@ -20,47 +20,6 @@ PAIRED_METRICS = ("joint_rmse", "task_rmse", "settling_time", "overshoot", "stea
                   "torque_fluctuation")
 
 
-def _claims(ev) -> list[dict]:
-    """The paper's claims (PAPER-NOTES.md) checked with paired differences over the seeds.
-
-    A claim "a < b" holds when the 95% CI of the paired difference a - b lies below 0, fails when it lies
-    above 0, and is inconclusive otherwise. Threshold claims compare the mean with the threshold."""
-    pos, trk = TASK_IDS["position"], TASK_IDS["track"]
-    out = []
-
-    def paired(text, metric, a, b, env_id):
-        if not (ev.select(a, env_id) and ev.select(b, env_id)):
-            return
-        p = ev.paired(metric, a, b, env_id)
-        lo, hi = p["mean_diff"] - p["ci95"], p["mean_diff"] + p["ci95"]
-        verdict = "holds" if hi < 0 else ("does not hold" if lo > 0 else "inconclusive")
-        va = ev.summary([metric])
-        means = {r["policy"]: r[metric] for r in va if r["env_id"] == env_id}
-        out.append({"claim": text, "verdict": verdict, "evidence":
-                    f"{metric}: {a} {means[a]:.4g} vs {b} {means[b]:.4g}; paired diff {p['mean_diff']:.3g} "
-                    f"± {p['ci95']:.2g} (n = {p['n']})"})
-
-    def threshold(text, metric, a, env_id, limit):
-        if not ev.select(a, env_id):
-            return
-        mean = next(r[metric] for r in ev.summary([metric]) if r["env_id"] == env_id and r["policy"] == a)
-        out.append({"claim": text, "verdict": "holds" if mean < limit else "does not hold",
-                    "evidence": f"{metric}: {a} {mean:.4g} (threshold {limit})"})
-
-    t = "TSMC+DOB"
-    paired("positioning: TSMC+DOB settles faster than SMC", "settling_time", t, "SMC", pos)
-    paired("positioning: TSMC+DOB settles faster than PID", "settling_time", t, "PID", pos)
-    threshold("positioning: TSMC+DOB shows no oscillation (overshoot below 5%)", "overshoot", t, pos, 5.0)
-    paired("positioning: SMC keeps a larger steady-state error than TSMC+DOB", "steady_state_error", t, "SMC", pos)
-    paired("positioning: PID is more sluggish than TSMC+DOB (settling)", "settling_time", t, "PID", pos)
-    paired("positioning: PID oscillates more than TSMC+DOB (overshoot)", "overshoot", t, "PID", pos)
-    paired("tracking: TSMC+DOB stays closer to the path than PID", "task_rmse", t, "PID", trk)
-    paired("tracking: TSMC+DOB stays closer to the path than SMC", "task_rmse", t, "SMC", trk)
-    paired("tracking: TSMC+DOB needs less torque fluctuation than PID", "torque_fluctuation", t, "PID", trk)
-    paired("tracking: TSMC+DOB needs less torque fluctuation than SMC", "torque_fluctuation", t, "SMC", trk)
-    return out
-
-
 def _write_csv(path: Path, rows: list[dict]) -> None:
     if not rows:
         return
@@ -70,33 +29,73 @@ def _write_csv(path: Path, rows: list[dict]) -> None:
         w.writerows(rows)
 
 
+def _agent_factory(env_id: str, algo: str):
+    from agents.pretrained import load_pretrained
+
+    return lambda env: load_pretrained(env_id, algo, env=env)
+
+
+DEFAULT_CONTROLLERS = ("PID", "SMC", "TSMC+DOB")
+
+
+def _policies_per_env(env_ids: list[str], names: list[str] | None, with_agents: bool) -> dict[str, dict]:
+    """name -> policy factory, per env id: controllers everywhere, each shipped agent on its own env only.
+
+    ``names`` None means the paper's three controllers plus (unless not with_agents) every shipped agent;
+    otherwise exactly the named controllers and agents (agents by display name, e.g. "PPO")."""
+    from agents.pretrained import PRETRAINED, display_name
+    from baselines import CONTROLLERS
+
+    out = {}
+    for env_id in env_ids:
+        wanted = DEFAULT_CONTROLLERS if names is None else names
+        pol = {name: CONTROLLERS[name].from_env for name in wanted if name in CONTROLLERS}
+        for (agent_env, algo) in PRETRAINED:
+            shown = display_name(algo)
+            if agent_env == env_id and ((names is None and with_agents) or (names is not None and shown in names)):
+                pol[shown] = _agent_factory(env_id, algo)
+        out[env_id] = pol
+    return out
+
+
 def compare(args: argparse.Namespace) -> int:
+    import matplotlib
+
+    matplotlib.use("Agg")                          # files only, no window
     import uwmanip_gym.plotting as plots
     from baselines import CONTROLLERS
-    from uwmanip_gym.evaluation import evaluate
+    from baselines.claims import paper_claims
+    from uwmanip_gym.evaluation import Evaluation, evaluate
+
+    from agents.pretrained import PRETRAINED, display_name
 
     env_ids = [TASK_IDS[t] for t in args.tasks]
-    policies = {name: CONTROLLERS[name].from_env for name in args.policies if name in CONTROLLERS}
-    unknown = set(args.policies) - set(policies)
+    known = list(CONTROLLERS) + sorted({display_name(algo) for _, algo in PRETRAINED})
+    unknown = set(args.policies or ()) - set(known)
     if unknown:
-        print(f"uwmanip compare: unknown policies {sorted(unknown)}; known: {list(CONTROLLERS)}", file=sys.stderr)
+        print(f"uwmanip compare: unknown policies {sorted(unknown)}; known: {known}", file=sys.stderr)
         return 2
+    per_env = _policies_per_env(env_ids, args.policies, not args.no_agents)
+    policies = list(dict.fromkeys(name for pol in per_env.values() for name in pol))
     seeds = list(range(args.seed_start, args.seed_start + args.seeds))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    ev = evaluate(policies, env_ids, seeds, env_kwargs={"disturbance": args.disturbance},
-                  progress=not args.no_progress)
+    episodes = []
+    for env_id in env_ids:
+        episodes += evaluate(per_env[env_id], env_id, seeds, env_kwargs={"disturbance": args.disturbance},
+                             progress=not args.no_progress).episodes
+    ev = Evaluation(episodes)
     wall = time.perf_counter() - t0
 
     table = ev.table()
     paired = [ev.paired(m, "TSMC+DOB", other, env_id) for env_id in env_ids for m in PAIRED_METRICS
-              for other in policies if other != "TSMC+DOB" and "TSMC+DOB" in policies]
-    claims = _claims(ev)
+              for other in per_env[env_id] if other != "TSMC+DOB" and "TSMC+DOB" in per_env[env_id]]
+    claims = paper_claims(ev)
     ev.to_csv(out / "episodes.csv")
     _write_csv(out / "summary.csv", ev.summary())
     _write_csv(out / "paired.csv", paired)
-    settings = {"disturbance": args.disturbance, "seeds": seeds, "tasks": env_ids, "policies": list(policies),
+    settings = {"disturbance": args.disturbance, "seeds": seeds, "tasks": env_ids, "policies": policies,
                 "wall_time_s": wall}
     ev.to_json(out / "results.json", settings=settings, paired=paired, claims=claims)
     lines = [f"# uwmanip compare: disturbance {args.disturbance!r}, seeds {seeds[0]}..{seeds[-1]} "
@@ -121,6 +120,31 @@ def compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def train_command(args: argparse.Namespace) -> int:
+    import json
+    import shlex
+
+    from agents.pretrained import PRETRAINED_DIR
+    from agents.train import copy_policy, train
+
+    command = "uwmanip " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if args.command_line is None \
+        else args.command_line
+    run = train(args.algo, args.env, timesteps=args.timesteps, seed=args.seed, residual=args.residual,
+                hyperparams=args.hyperparams, runs_dir=args.runs_dir, tensorboard=args.tensorboard,
+                eval_every=args.eval_every, progress=not args.no_progress, command=command)
+    meta = json.loads((run / "run.json").read_text())
+    best = max(meta["eval_history"], key=lambda h: h["return"])
+    print(f"run {run}: {meta['timesteps']} steps in {meta['wall_time_s']:.0f} s; best validation return "
+          f"{best['return']:.2f} (joint RMSE {best['joint_rmse']:.4g} rad) at {best['timesteps']} steps")
+    if args.export:
+        dst = PRETRAINED_DIR / args.export
+        copy_policy(run / "best", dst, {"env_id": meta["env_id"], "name": meta["name"], "command": meta["command"],
+                                        "wall_time_s": meta["wall_time_s"], "trained_timesteps": meta["timesteps"],
+                                        "seed": meta["seed"], "validation": best})
+        print(f"exported the best model to {dst}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="uwmanip", description="uwmanip-gym: the underwater manipulator benchmark")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -137,12 +161,37 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--seeds", type=int, default=30, help="number of seeds, i.e. episodes per policy and task "
                                                          "(default: 30)")
     c.add_argument("--seed-start", type=int, default=0, help="first seed (default: 0)")
-    c.add_argument("--policies", nargs="+", default=["PID", "SMC", "TSMC+DOB"],
-                   help="policies to compare (default: PID SMC TSMC+DOB)")
+    c.add_argument("--policies", nargs="+", default=None,
+                   help="policies to compare: controllers (PID SMC TSMC+DOB TSMC+DOB+eq) and shipped agents by name "
+                        "(e.g. PPO); default: PID SMC TSMC+DOB and every shipped agent on its own task")
+    c.add_argument("--no-agents", action="store_true",
+                   help="with the default policies, leave out the shipped RL agents (agents.PRETRAINED)")
     c.add_argument("--out", default="results/compare", help="output folder (default: results/compare)")
     c.add_argument("--no-figures", action="store_true", help="skip the figures")
     c.add_argument("--no-progress", action="store_true", help="no progress bar")
     c.set_defaults(func=compare)
+
+    t = sub.add_parser(
+        "train", help="train an SB3 agent (SAC, TD3, PPO), optionally residual on a controller",
+        description="Train on the native batched env with the hyperparameters of agents/hyperparams/<algo>.yml "
+                    "(rl-zoo3 layout), evaluate on fixed validation seeds during training and keep the best "
+                    "model; the run goes to runs/<env>__<algo>__<seed>__<time>/.")
+    t.add_argument("--algo", required=True, choices=["sac", "td3", "ppo"], help="the SB3 algorithm")
+    t.add_argument("--env", default="UWManip-Track-v0", choices=list(ENV_IDS), help="env id (default: Track)")
+    t.add_argument("--timesteps", type=int, default=None, help="training steps (default: the config's n_timesteps)")
+    t.add_argument("--seed", type=int, default=0, help="seed of the run (algorithm, networks, episodes)")
+    t.add_argument("--residual", default=None, metavar="CONTROLLER",
+                   help="train a residual agent on top of this controller (TSMC+DOB, PID, ...); hyperparameters "
+                        "then come from <algo>_residual.yml")
+    t.add_argument("--hyperparams", default=None, help="a YAML file in rl-zoo3's layout instead of the default")
+    t.add_argument("--runs-dir", default="runs", help="where runs go (default: runs)")
+    t.add_argument("--tensorboard", action="store_true", help="write TensorBoard logs into the run folder")
+    t.add_argument("--eval-every", type=int, default=None, help="evaluate every N steps (default: 10 per run)")
+    t.add_argument("--export", default=None, metavar="NAME",
+                   help="copy the best model to agents/pretrained/NAME (to ship it)")
+    t.add_argument("--command-line", default=None, help=argparse.SUPPRESS)
+    t.add_argument("--no-progress", action="store_true", help="no progress bar")
+    t.set_defaults(func=train_command)
     return parser
 
 

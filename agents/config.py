@@ -18,6 +18,9 @@ import yaml
 __all__ = ["CONFIG_TYPES", "HYPERPARAMS_DIR", "PPOConfig", "SACConfig", "TD3Config", "TrainConfig", "load_config"]
 
 HYPERPARAMS_DIR = Path(__file__).parent / "hyperparams"
+RESIDUAL_WRAPPER = "agents.residual.ResidualWrapper"
+FEATURES_WRAPPER = "agents.features.ErrorFeaturesWrapper"
+KNOWN_WRAPPERS = (RESIDUAL_WRAPPER, FEATURES_WRAPPER)
 
 
 @dataclass(frozen=True)
@@ -30,8 +33,9 @@ class TrainConfig:
         n_envs: number of parallel arms (one native batched env).
         normalize: VecNormalize: False, True, or an rl-zoo3 string such as "dict(norm_obs=True, norm_reward=False)".
         policy_kwargs: an rl-zoo3 string such as "dict(net_arch=[64, 64])".
-        env_wrapper: rl-zoo3 wrapper spec; here only the residual wrapper
-            ``{"agents.residual.ResidualWrapper": {"controller": "TSMC+DOB", "scale": 0.2}}``.
+        env_wrapper: rl-zoo3 wrapper spec (a name, a {name: kwargs} dict, or a list of them); known here:
+            ``agents.residual.ResidualWrapper`` (kwargs controller, scale) and
+            ``agents.features.ErrorFeaturesWrapper`` (no kwargs).
     """
 
     n_timesteps: int
@@ -58,21 +62,31 @@ class TrainConfig:
             return {}
         return _eval_dict(self.normalize, "normalize")
 
-    def residual(self) -> dict[str, Any] | None:
-        """The residual wrapper's arguments (controller, scale), or None."""
+    def wrappers(self) -> dict[str, dict[str, Any]]:
+        """The env_wrapper specs as {name: kwargs} (ValueError for a wrapper this trainer does not know)."""
         if self.env_wrapper is None:
-            return None
+            return {}
         specs = self.env_wrapper if isinstance(self.env_wrapper, list) else [self.env_wrapper]
+        out = {}
         for spec in specs:
             name, kwargs = (spec, {}) if isinstance(spec, str) else next(iter(spec.items()))
-            if name == "agents.residual.ResidualWrapper":
-                return dict(kwargs or {})
-            raise ValueError(f"unsupported env_wrapper {name!r}: only agents.residual.ResidualWrapper is known")
-        return None
+            if name not in KNOWN_WRAPPERS:
+                raise ValueError(f"unsupported env_wrapper {name!r}; known: {list(KNOWN_WRAPPERS)}")
+            out[name] = dict(kwargs or {})
+        return out
+
+    def residual(self) -> dict[str, Any] | None:
+        """The residual wrapper's arguments (controller, scale), or None."""
+        return self.wrappers().get(RESIDUAL_WRAPPER)
+
+    def error_features(self) -> bool:
+        return FEATURES_WRAPPER in self.wrappers()
 
 
 @dataclass(frozen=True)
-class SACConfig(TrainConfig):
+class OffPolicyConfig(TrainConfig):
+    """What SAC and TD3 share."""
+
     learning_rate: float = 3e-4
     buffer_size: int = 1_000_000
     learning_starts: int = 100
@@ -81,21 +95,18 @@ class SACConfig(TrainConfig):
     gamma: float = 0.99
     train_freq: int = 1
     gradient_steps: int = 1
+
+
+@dataclass(frozen=True)
+class SACConfig(OffPolicyConfig):
     ent_coef: str | float = "auto"
     target_entropy: str | float = "auto"
     use_sde: bool = False
 
 
 @dataclass(frozen=True)
-class TD3Config(TrainConfig):
+class TD3Config(OffPolicyConfig):
     learning_rate: float = 1e-3
-    buffer_size: int = 1_000_000
-    learning_starts: int = 100
-    batch_size: int = 256
-    tau: float = 0.005
-    gamma: float = 0.99
-    train_freq: int = 1
-    gradient_steps: int = 1
     policy_delay: int = 2
     target_policy_noise: float = 0.2
     target_noise_clip: float = 0.5
@@ -166,6 +177,9 @@ def load_config(algo: str, env_id: str, path: str | Path | None = None) -> Train
     if algo not in CONFIG_TYPES:
         raise ValueError(f"algo must be one of {sorted(CONFIG_TYPES)}, got {algo!r}")
     path = Path(path) if path is not None else HYPERPARAMS_DIR / f"{algo}.yml"
+    if not path.is_file():
+        raise ValueError(f"no hyperparameter file {path}; the shipped ones are "
+                         f"{sorted(p.name for p in HYPERPARAMS_DIR.glob('*.yml'))}")
     data = yaml.safe_load(path.read_text()) or {}
     if env_id not in data:
         raise ValueError(f"{path} has no hyperparameters for {env_id!r}; it has {sorted(data)}")

@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 from stable_baselines3 import PPO, SAC, TD3
 
+from agents.features import error_features
 from agents.residual import combine, make_controller
 
 __all__ = ["ALGORITHMS", "AgentPolicy"]
@@ -29,12 +30,19 @@ class AgentPolicy:
         obs_rms: (mean, var) of VecNormalize's observation statistics, or None.
         clip_obs, epsilon: VecNormalize's clipping and epsilon.
         residual: (controller name, scale) for a residual agent, or None.
-        design: the env (or ``env.unwrapped``) whose design data the residual controller is built from.
+        design: the env (or ``env.unwrapped``) whose design data (nominal model, observation layout) the
+            residual controller and the error features use.
+        features: the agent sees :func:`agents.features.error_features` of the observation.
     """
 
     def __init__(self, model, obs_rms: tuple[np.ndarray, np.ndarray] | None = None, clip_obs: float = 10.0,
-                 epsilon: float = 1e-8, residual: tuple[str, float] | None = None, design=None):
+                 epsilon: float = 1e-8, residual: tuple[str, float] | None = None, design=None,
+                 features: bool = False):
         self.model = model
+        self.features = features
+        self.layout = getattr(getattr(design, "unwrapped", design), "obs_layout", None)
+        if features and self.layout is None:
+            raise ValueError("error features need the env's observation layout (design=env)")
         self.obs_rms = obs_rms
         self.clip_obs = clip_obs
         self.epsilon = epsilon
@@ -57,7 +65,8 @@ class AgentPolicy:
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         obs = np.asarray(observation, dtype=np.float32)
-        action, _ = self.model.predict(self.normalize(obs), deterministic=deterministic)
+        x = error_features(obs, self.layout) if self.features else obs
+        action, _ = self.model.predict(self.normalize(x), deterministic=deterministic)
         if self.controller is not None:
             a_ctrl, _ = self.controller.predict(obs, episode_start=episode_start)
             action = combine(a_ctrl, action, self.residual[1])
@@ -70,7 +79,7 @@ class AgentPolicy:
         folder.mkdir(parents=True, exist_ok=True)
         self.model.save(folder / "model.zip", exclude=["replay_buffer", "rollout_buffer"])
         meta = {"algo": algo, "residual": list(self.residual) if self.residual else None,
-                "clip_obs": self.clip_obs, "epsilon": self.epsilon, **(extra or {})}
+                "features": self.features, "clip_obs": self.clip_obs, "epsilon": self.epsilon, **(extra or {})}
         if self.obs_rms is not None:
             np.savez(folder / "obs_rms.npz", mean=self.obs_rms[0], var=self.obs_rms[1])
         (folder / META_FILE).write_text(json.dumps(meta, indent=1))
@@ -85,6 +94,7 @@ class AgentPolicy:
             with np.load(folder / "obs_rms.npz") as z:
                 obs_rms = (z["mean"], z["var"])
         residual = tuple(meta["residual"]) if meta["residual"] else None
-        policy = cls(model, obs_rms, meta["clip_obs"], meta["epsilon"], residual, design)
+        policy = cls(model, obs_rms, meta["clip_obs"], meta["epsilon"], residual, design,
+                     meta.get("features", False))
         policy.meta = meta
         return policy

@@ -24,9 +24,11 @@ from stable_baselines3.common.noise import NormalActionNoise
 from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
 from agents.config import HYPERPARAMS_DIR, load_config, to_yaml
+from agents.features import ErrorFeatures
 from agents.policy import ALGORITHMS, AgentPolicy
 from agents.residual import ResidualVecEnv
 from agents.vec_env import make_sb3_vec_env
+from baselines import CONTROLLERS
 from uwmanip_gym.evaluation import evaluate
 
 __all__ = ["TRAIN_SEED_BASE", "VALIDATION_SEEDS", "algo_name", "train"]
@@ -52,7 +54,7 @@ class _Progress(BaseCallback):
         self.bar = None
 
     def _on_training_start(self) -> None:
-        from tqdm.auto import tqdm
+        from tqdm import tqdm
 
         self.bar = tqdm(total=self.total, unit="step", desc="training", disable=not self.enabled)
 
@@ -68,10 +70,11 @@ class _EvalOnSeeds(BaseCallback):
     """Every ``every`` steps: evaluate the current policy on fixed seeds; keep the best by mean return."""
 
     def __init__(self, env_id: str, env_kwargs: dict, seeds, every: int, folder: Path, algo: str,
-                 residual: tuple[str, float] | None, design):
+                 residual: tuple[str, float] | None, design, features: bool):
         super().__init__()
         self.env_id, self.env_kwargs, self.seeds, self.every = env_id, env_kwargs, list(seeds), every
         self.folder, self.algo, self.residual, self.design = folder, algo, residual, design
+        self.features = features
         self.history: list[dict[str, float]] = []
         self.best = -math.inf
         self._next = every
@@ -81,7 +84,7 @@ class _EvalOnSeeds(BaseCallback):
         rms = (norm.obs_rms.mean.copy(), norm.obs_rms.var.copy()) if norm is not None else None
         clip = norm.clip_obs if norm is not None else 10.0
         eps = norm.epsilon if norm is not None else 1e-8
-        return AgentPolicy(self.model, rms, clip, eps, self.residual, self.design)
+        return AgentPolicy(self.model, rms, clip, eps, self.residual, self.design, self.features)
 
     def evaluate_now(self) -> dict[str, float]:
         ev = evaluate({"agent": self.policy()}, self.env_id, self.seeds, env_kwargs=self.env_kwargs,
@@ -126,6 +129,8 @@ def train(algo: str, env_id: str, timesteps: int | None = None, seed: int = 0, r
     """
     if algo not in ALGORITHMS:
         raise ValueError(f"algo must be one of {sorted(ALGORITHMS)}, got {algo!r}")
+    if residual is not None and residual not in CONTROLLERS:
+        raise ValueError(f"residual must be one of {list(CONTROLLERS)}, got {residual!r}")
     default_file = HYPERPARAMS_DIR / f"{algo}{'_residual' if residual else ''}.yml"
     cfg = load_config(algo, env_id, hyperparams or default_file)
     total = int(timesteps if timesteps is not None else cfg.n_timesteps)
@@ -146,6 +151,8 @@ def train(algo: str, env_id: str, timesteps: int | None = None, seed: int = 0, r
     sb3_env = make_sb3_vec_env(env_id, cfg.n_envs, seed=TRAIN_SEED_BASE + 1000 * seed, **env_kwargs)
     design = sb3_env.venv
     venv = sb3_env if res is None else ResidualVecEnv(sb3_env, design, res[0], res[1])
+    if cfg.error_features():
+        venv = ErrorFeatures(venv, design.obs_layout)
     venv = VecMonitor(venv)
     norm_kwargs = cfg.normalize_kwargs()
     if norm_kwargs is not None:
@@ -157,7 +164,7 @@ def train(algo: str, env_id: str, timesteps: int | None = None, seed: int = 0, r
                              policy_kwargs=cfg.parsed_policy_kwargs(),
                              tensorboard_log=str(run / "tb") if tensorboard else None, **kwargs)
     every = eval_every or max(cfg.n_envs, total // 10)
-    evaluator = _EvalOnSeeds(env_id, env_kwargs, eval_seeds, every, run, algo, res, design)
+    evaluator = _EvalOnSeeds(env_id, env_kwargs, eval_seeds, every, run, algo, res, design, cfg.error_features())
     (run / "config.yml").write_text(to_yaml(cfg, env_id))
     t0 = time.perf_counter()
     model.learn(total, callback=[_Progress(total, progress), evaluator], tb_log_name="tb" if tensorboard else "run")
@@ -165,6 +172,8 @@ def train(algo: str, env_id: str, timesteps: int | None = None, seed: int = 0, r
     final = evaluator.evaluate_now() if not evaluator.history or evaluator.history[-1]["timesteps"] != \
         model.num_timesteps else evaluator.history[-1]
     evaluator.policy().save(run / "final", algo, {"timesteps": int(model.num_timesteps)})
+    if model.get_vec_normalize_env() is not None:            # the full statistics, to resume training
+        model.get_vec_normalize_env().save(str(run / "vecnormalize.pkl"))
     meta = {"env_id": env_id, "algo": algo, "name": name, "seed": seed, "timesteps": int(model.num_timesteps),
             "residual": list(res) if res else None, "wall_time_s": wall,
             "command": command or " ".join(shlex.quote(a) for a in sys.argv),

@@ -107,7 +107,7 @@ def ideal_envs() -> dict[str, gym.Env]:
 
 def tune(name: str, progress: bool = True) -> dict:
     """Search the grid of one controller; returns the best point, its gains and cost."""
-    from tqdm.auto import tqdm
+    from tqdm import tqdm
 
     envs = ideal_envs()
     any_env = next(iter(envs.values()))

@@ -24,7 +24,8 @@ PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 @pytest.fixture(scope="module")
 def compare_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("compare")
-    code = cli.main(["compare", "--seeds", "2", "--tasks", "position", "track", "--out", str(out), "--no-progress"])
+    code = cli.main(["compare", "--seeds", "2", "--tasks", "position", "track", "--out", str(out), "--no-progress",
+                     "--no-agents"])
     return code, out
 
 
@@ -164,3 +165,19 @@ def test_console_script_is_installed():
     result = subprocess.run([str(script), "--help"], capture_output=True, text=True, timeout=60)
     assert result.returncode == 0, result.stderr
     assert "usage: uwmanip" in result.stdout
+
+
+def test_compare_includes_the_shipped_agents_on_their_own_task(tmp_path):
+    from agents import PRETRAINED
+    from agents.pretrained import display_name
+
+    code = cli.main(["compare", "--seeds", "1", "--out", str(tmp_path), "--no-progress", "--no-figures"])
+    assert code == 0
+    rows = list(csv.DictReader(open(tmp_path / "episodes.csv")))
+    ran = {(r["env_id"], r["policy"]) for r in rows}
+    for env_id, algo in PRETRAINED:
+        assert (env_id, display_name(algo)) in ran
+        others = {e for e, _ in PRETRAINED if e != env_id}
+        assert all((other, display_name(algo)) not in ran for other in others if (other, algo) not in PRETRAINED)
+    claims = json.loads((tmp_path / "results.json").read_text())["claims"]
+    assert any("beats TSMC+DOB alone" in c["claim"] for c in claims)

@@ -313,6 +313,6 @@ def evaluate(policies: Mapping[str, Any], env_ids: str | Iterable[str], seeds: I
 
 
 def _progress(total: int, enabled: bool):
-    from tqdm.auto import tqdm
+    from tqdm import tqdm
 
     return tqdm(total=total, desc="episodes", unit="ep", disable=not enabled)

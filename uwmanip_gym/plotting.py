@@ -14,9 +14,7 @@ COLORS = {"PID": "tab:orange", "SMC": "tab:green", "TSMC+DOB": "tab:blue"}
 
 
 def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
+    """pyplot, imported on first use (the caller chooses the backend: inline in notebooks, Agg in the CLI)."""
     import matplotlib.pyplot as plt
 
     return plt
@@ -26,12 +24,36 @@ def _color(policy: str, i: int) -> str:
     return COLORS.get(policy, f"C{(i + 3) % 10}")
 
 
-def plot_joint_errors(ev: Evaluation, env_id: str, path: str | Path, title: str = "") -> None:
+def _traces(ev: Evaluation, policy: str, env_id: str, seed: int | None = None) -> list:
+    """The episodes of a policy on an env that kept their traces (only the given seed's, if any)."""
+    return [e for e in ev.select(policy, env_id) if e.trace is not None and (seed is None or e.seed == seed)]
+
+
+def _finish(plt, fig, path, title: str):
+    """Title, layout, and save-and-close when a path is given; returns the figure (for notebooks)."""
+    fig.suptitle(title)
+    fig.tight_layout()
+    if path is not None:
+        fig.savefig(path, dpi=120)
+        plt.close(fig)
+    return fig
+
+
+def _joint_panels(plt, ylabel: str):
+    fig, axes = plt.subplots(3, 1, figsize=(7, 7.5), sharex=True)
+    for j, ax in enumerate(axes):
+        ax.set_ylabel(ylabel.format(j=j + 1))
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel("t [s]")
+    return fig, axes
+
+
+def plot_joint_errors(ev: Evaluation, env_id: str, path: str | Path | None = None, title: str = ""):
     """Joint errors q_d - q over time, one panel per joint: the median over seeds and the 10-90% band."""
     plt = _pyplot()
-    fig, axes = plt.subplots(3, 1, figsize=(7, 7.5), sharex=True)
+    fig, axes = _joint_panels(plt, "error in q{j} [rad]")
     for i, policy in enumerate(ev.policies):
-        eps = [e for e in ev.select(policy, env_id) if e.trace is not None]
+        eps = _traces(ev, policy, env_id)
         if not eps:
             continue
         n = min(len(e.trace["t"]) for e in eps)
@@ -43,20 +65,15 @@ def plot_joint_errors(ev: Evaluation, env_id: str, path: str | Path, title: str 
             ax.plot(t, med[:, j], color=_color(policy, i), lw=1.4, label=policy)
             if len(eps) > 1:
                 ax.fill_between(t, lo[:, j], hi[:, j], color=_color(policy, i), alpha=0.2, lw=0)
-    for j, ax in enumerate(axes):
+    for ax in axes:
         ax.axhline(0.0, color="k", lw=0.5)
-        ax.set_ylabel(f"error in q{j + 1} [rad]")
-        ax.grid(alpha=0.3)
     axes[0].legend(loc="upper right")
-    axes[-1].set_xlabel("t [s]")
     n_seeds = len({e.seed for e in ev.select(env_id=env_id)})
-    fig.suptitle(title or f"{env_id}: joint errors (median and 10-90% band over {n_seeds} seeds)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    return _finish(plt, fig, path, title or f"{env_id}: joint errors (median and 10-90% band over {n_seeds} seeds)")
 
 
-def plot_tip_paths(ev: Evaluation, env_id: str, path: str | Path, seed: int | None = None, title: str = "") -> None:
+def plot_tip_paths(ev: Evaluation, env_id: str, path: str | Path | None = None, seed: int | None = None,
+                   title: str = ""):
     """The tip's path of every policy on one seed against the reference, in 3-D (Fig. 6)."""
     plt = _pyplot()
     fig = plt.figure(figsize=(7, 6))
@@ -64,7 +81,7 @@ def plot_tip_paths(ev: Evaluation, env_id: str, path: str | Path, seed: int | No
     ref_drawn = False
     points = []
     for i, policy in enumerate(ev.policies):
-        eps = [e for e in ev.select(policy, env_id) if e.trace is not None and (seed is None or e.seed == seed)]
+        eps = _traces(ev, policy, env_id, seed)
         if not eps:
             continue
         tr = eps[0].trace
@@ -88,29 +105,20 @@ def plot_tip_paths(ev: Evaluation, env_id: str, path: str | Path, seed: int | No
     ax.set_zlabel("z [m]")
     ax.legend(loc="upper left")
     shown = seed if seed is not None else (ev.episodes[0].seed if ev.episodes else "")
-    ax.set_title(title or f"{env_id}: tip path, seed {shown}")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    return _finish(plt, fig, path, title or f"{env_id}: tip path, seed {shown}")
 
 
-def plot_torques(ev: Evaluation, env_id: str, path: str | Path, seed: int | None = None, title: str = "") -> None:
+def plot_torques(ev: Evaluation, env_id: str, path: str | Path | None = None, seed: int | None = None,
+                 title: str = ""):
     """Commanded joint torques over time on one seed, one panel per joint."""
     plt = _pyplot()
-    fig, axes = plt.subplots(3, 1, figsize=(7, 7.5), sharex=True)
+    fig, axes = _joint_panels(plt, "tau{j} [N m]")
     for i, policy in enumerate(ev.policies):
-        eps = [e for e in ev.select(policy, env_id) if e.trace is not None and (seed is None or e.seed == seed)]
+        eps = _traces(ev, policy, env_id, seed)
         if not eps:
             continue
         tr = eps[0].trace
         for j, ax in enumerate(axes):
             ax.plot(tr["t"][1:], tr["tau"][1:, j], color=_color(policy, i), lw=0.9, label=policy)
-    for j, ax in enumerate(axes):
-        ax.set_ylabel(f"tau{j + 1} [N m]")
-        ax.grid(alpha=0.3)
     axes[0].legend(loc="upper right")
-    axes[-1].set_xlabel("t [s]")
-    fig.suptitle(title or f"{env_id}: commanded torques")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    return _finish(plt, fig, path, title or f"{env_id}: commanded torques")

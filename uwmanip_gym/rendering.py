@@ -21,22 +21,26 @@ class ArmRenderer:
     """
 
     def __init__(self, model: ArmModel, human: bool = False, fps: int = 25, size: tuple[int, int] = (480, 480)):
-        import matplotlib
-
-        if not human:
-            matplotlib.use("Agg", force=False)
-        import matplotlib.pyplot as plt
-
-        self._plt = plt
+        dpi = 80
+        figsize = (size[0] / dpi, size[1] / dpi)
         self.model = model
         self.human = human
         self.fps = fps
-        dpi = 80
-        self.fig = plt.figure(figsize=(size[0] / dpi, size[1] / dpi), dpi=dpi)
-        self.ax = self.fig.add_subplot(projection="3d")
-        if human:
+        if human:                      # a pyplot window
+            import matplotlib.pyplot as plt
+
+            self._plt = plt
+            self.fig = plt.figure(figsize=figsize, dpi=dpi)
             plt.ion()
             plt.show(block=False)
+        else:                          # an off-screen canvas, outside pyplot (no window, nothing shown inline)
+            from matplotlib.backends.backend_agg import FigureCanvasAgg
+            from matplotlib.figure import Figure
+
+            self._plt = None
+            self.fig = Figure(figsize=figsize, dpi=dpi)
+            FigureCanvasAgg(self.fig)
+        self.ax = self.fig.add_subplot(projection="3d")
 
     def _joints(self, q: np.ndarray) -> np.ndarray:
         d1, L2, _ = self.model.params.lengths
@@ -74,4 +78,5 @@ class ArmRenderer:
         return np.asarray(self.fig.canvas.buffer_rgba())[..., :3].copy()
 
     def close(self) -> None:
-        self._plt.close(self.fig)
+        if self._plt is not None:
+            self._plt.close(self.fig)

@@ -13,6 +13,7 @@ UWManip-Track-v0:
   train_freq: 1
   gradient_steps: 1
   policy_kwargs: "dict(net_arch=[128, 128])"
+  env_wrapper: agents.features.ErrorFeaturesWrapper
 UWManip-Position-v0:
   n_timesteps: !!float 2e5
   policy: 'MlpPolicy'
@@ -27,3 +28,4 @@ UWManip-Position-v0:
   train_freq: 1
   gradient_steps: 1
   policy_kwargs: "dict(net_arch=[128, 128])"
+  env_wrapper: agents.features.ErrorFeaturesWrapper

@@ -1,0 +1,271 @@
+"""Writes the notebooks from the cells below and, with --execute, runs them and stores their outputs.
+
+    python notebooks/build.py --execute          # full runs, outputs committed
+    UWMANIP_QUICK=1 python notebooks/build.py --execute   # quick mode (fewer seeds and steps), as the tests run
+
+Keeping the cells here makes the notebooks reviewable as code; the .ipynb files are what GitHub shows.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+from pathlib import Path
+
+import nbformat
+from nbclient import NotebookClient
+
+HERE = Path(__file__).parent
+
+SETUP = """\
+import os
+import numpy as np
+import matplotlib.pyplot as plt
+from IPython.display import Markdown, display
+
+import uwmanip_gym
+from uwmanip_gym.evaluation import evaluate
+from uwmanip_gym import plotting
+
+QUICK = os.environ.get("UWMANIP_QUICK") == "1"   # fewer seeds and steps (the test suite runs this mode)
+print("quick mode" if QUICK else "full mode")"""
+
+
+def md(text: str):
+    return nbformat.v4.new_markdown_cell(text)
+
+
+def code(text: str):
+    return nbformat.v4.new_code_cell(text)
+
+
+NOTEBOOKS = {
+    "01_paper_reproduction.ipynb": [
+        md("# 01 — The paper reproduced\n\n"
+           "The paper's two tasks (positioning, Table III; tracking, Table IV) with its three controllers (PID with "
+           "gravity compensation, SMC, TSMC+DOB), every controller on the same episodes (same seeds: same plant, "
+           "current, noise and payload pick-up) under the `\"paper\"` disturbances. Figures in the style of the "
+           "paper's Figs. 3–9, a table with 95% confidence intervals, and each of the paper's claims checked with "
+           "paired differences. The same comparison is `uwmanip compare` (see the README)."),
+        code(SETUP + """
+from baselines import CONTROLLERS
+from baselines.claims import paper_claims
+
+SEEDS = range(3) if QUICK else range(30)
+controllers = {name: CONTROLLERS[name].from_env for name in ("PID", "SMC", "TSMC+DOB")}
+ev = evaluate(controllers, uwmanip_gym.ENV_IDS, SEEDS, env_kwargs={"disturbance": "paper"}, progress=False)
+print(len(ev.episodes), "episodes")"""),
+        md("## Positioning: joint errors (the paper's Figs. 3–5)\n\nMedian over the seeds and the 10–90% band."),
+        code("""plotting.plot_joint_errors(ev, "UWManip-Position-v0"); plt.show()"""),
+        md("## Tracking: joint errors (Figs. 7–9)"),
+        code("""plotting.plot_joint_errors(ev, "UWManip-Track-v0"); plt.show()"""),
+        md("## Tracking: the tip's path against the reference (Fig. 6)\n\nOne seed; the payload is picked up "
+           "between 1 and 4 s."),
+        code("""plotting.plot_tip_paths(ev, "UWManip-Track-v0", seed=0); plt.show()"""),
+        md("## Torques (the paper's point about torque fluctuation)"),
+        code("""plotting.plot_torques(ev, "UWManip-Track-v0", seed=0); plt.show()"""),
+        md("## Metrics (mean ± 95% CI over the seeds)"),
+        code("""display(Markdown(ev.table(("joint_rmse", "task_rmse", "settling_time", "overshoot",
+                             "steady_state_error", "torque_fluctuation", "observer_error"))))"""),
+        md("## The paper's claims, checked\n\nA claim \"A < B\" holds when the 95% confidence interval of the "
+           "paired difference over the seeds lies below zero."),
+        code("""rows = ["| claim | verdict | evidence |", "|---|---|---|"]
+rows += [f"| {c['claim']} | **{c['verdict']}** | {c['evidence']} |" for c in paper_claims(ev)]
+display(Markdown("\\n".join(rows)))"""),
+        md("## Compared with the paper\n\n"
+           "* **Tracking under disturbance** — the paper's main claim — holds clearly: TSMC+DOB stays within a "
+           "few millimetres of the path while PID is thrown off by the payload pick-up and SMC keeps an offset.\n"
+           "* **SMC's steady-state error** holds: without gravity compensation SMC can hold the arm only with a "
+           "non-zero error.\n"
+           "* **PID is sluggish and oscillates** holds for the pole-placement PID of the common tuning rule.\n"
+           "* **TSMC+DOB settles fastest without oscillation** does not hold: SMC settles a little sooner, and "
+           "TSMC+DOB overshoots by about 20%. The paper's control law (15) leaves out the equivalent-control term "
+           "γβ|e|^(β−1)ė of the terminal surface; `TSMC+DOB+eq` (opt-in) adds it and removes the overshoot "
+           "(docs/controllers.md).\n"
+           "* **Less torque fluctuation** holds against SMC but not against PID: the signed powers amplify "
+           "sensor noise near zero error.\n\n"
+           "In quick mode (3 seeds) the intervals are wide and some verdicts may read \"inconclusive\"."),
+    ],
+    "02_rl_vs_controllers.ipynb": [
+        md("# 02 — RL agents against the controllers\n\n"
+           "A short PPO training run on the batched env (its learning curve on the validation seeds), then the "
+           "shipped agents (`agents.PRETRAINED`) against the paper's controllers on identical episodes: tables "
+           "and the per-seed paired differences."),
+        code(SETUP + """
+import json, tempfile
+from agents import PRETRAINED, load_pretrained
+from agents.pretrained import display_name
+from agents.train import train
+from baselines import CONTROLLERS"""),
+        md("## A short training run\n\nPPO with the shipped hyperparameters (`agents/hyperparams/ppo.yml`) for a "
+           "fraction of the shipped agent's budget."),
+        code("""steps = 16_384 if QUICK else 400_000
+run = train("ppo", "UWManip-Track-v0", timesteps=steps, seed=0, runs_dir=tempfile.mkdtemp(), progress=False,
+            eval_every=steps // 4 if QUICK else steps // 8, eval_seeds=(900, 901) if QUICK else range(900, 905),
+            command="notebook 02")
+meta = json.loads((run / "run.json").read_text())
+hist = meta["eval_history"]
+fig, ax = plt.subplots(1, 2, figsize=(10, 3.5))
+ax[0].plot([h["timesteps"] for h in hist], [h["return"] for h in hist], "o-"); ax[0].set_ylabel("validation return")
+ax[1].semilogy([h["timesteps"] for h in hist], [h["joint_rmse"] for h in hist], "o-")
+ax[1].set_ylabel("validation joint RMSE [rad]")
+for a in ax:
+    a.set_xlabel("training steps"); a.grid(alpha=0.3); a.ticklabel_format(axis="x", style="sci", scilimits=(0, 0))
+fig.suptitle(f"PPO on UWManip-Track-v0: {meta['timesteps']} steps in {meta['wall_time_s']:.0f} s"); plt.show()"""),
+        md("## The shipped agents and the controllers on the same episodes"),
+        code("""for (env_id, algo), folder in sorted(PRETRAINED.items()):
+    m = json.loads((folder / "policy.json").read_text())
+    print(f"{env_id:22s} {display_name(algo):20s} trained {m['trained_timesteps']:>9,} steps in "
+          f"{m['wall_time_s'] / 60:4.1f} min:  {m['command']}")
+
+SEEDS = range(3) if QUICK else range(30)
+episodes = []
+for env_id in uwmanip_gym.ENV_IDS:
+    pol = {name: CONTROLLERS[name].from_env for name in ("PID", "SMC", "TSMC+DOB")}
+    for (agent_env, algo) in PRETRAINED:
+        if agent_env == env_id:
+            pol[display_name(algo)] = (lambda e, a=algo, i=env_id: load_pretrained(i, a, env=e))
+    episodes += evaluate(pol, env_id, SEEDS, env_kwargs={"disturbance": "paper"}, progress=False).episodes
+from uwmanip_gym.evaluation import Evaluation
+ev = Evaluation(episodes)
+display(Markdown(ev.table(("joint_rmse", "task_rmse", "settling_time", "steady_state_error",
+                           "torque_fluctuation", "saturation_ratio"))))"""),
+        code("""plotting.plot_joint_errors(ev, "UWManip-Track-v0"); plt.show()"""),
+        md("## Per-seed paired differences (tracking, joint RMSE)\n\nEach point is one seed: the agent's joint "
+           "RMSE minus the controller's on exactly the same episode; below zero the agent is better. The bar is "
+           "the mean with its 95% confidence interval."),
+        code("""env_id = "UWManip-Track-v0"
+agents_here = [p for p in ev.policies if p not in CONTROLLERS and ev.select(p, env_id)]
+pairs = [(a, c) for a in agents_here for c in ("PID", "SMC", "TSMC+DOB")]
+fig, ax = plt.subplots(figsize=(8, 3.8))
+for k, (a, c) in enumerate(pairs):
+    va, vc = ev.values("joint_rmse", a, env_id), ev.values("joint_rmse", c, env_id)
+    d = np.array([va[s] - vc[s] for s in sorted(va)])
+    p = ev.paired("joint_rmse", a, c, env_id)
+    ax.plot(np.full(len(d), k) + np.linspace(-0.15, 0.15, len(d)), d, ".", alpha=0.6)
+    ax.errorbar(k + 0.3, p["mean_diff"], yerr=p["ci95"] if np.isfinite(p["ci95"]) else 0, fmt="ks", capsize=4)
+ax.axhline(0, color="k", lw=0.6)
+ax.set_xticks(range(len(pairs)), [f"{a.replace('(TSMC+DOB)', '')}\\n− {c}" for a, c in pairs], fontsize=8)
+ax.set_yscale("symlog", linthresh=1e-3); ax.set_ylabel("Δ joint RMSE [rad]"); ax.grid(alpha=0.3)
+plt.show()
+for a, c in pairs:
+    p = ev.paired("joint_rmse", a, c, env_id)
+    print(f"{a} − {c}: {p['mean_diff']:+.4g} ± {p['ci95']:.2g} rad; agent better on {100 * p['a_better_share']:.0f}% of seeds")"""),
+        md("## Reading\n\n"
+           "* The **residual** agent (PPO on top of TSMC+DOB, scaled to 10% of the torque limits) improves on its "
+           "controller on every seed: the observer-based controller does the heavy lifting and the agent learns "
+           "corrections for what it leaves.\n"
+           "* The **plain** agent, trained from scratch in a few minutes, holds the arm and follows the path but "
+           "stays far less precise than the controllers: a memoryless policy has no integral action against the "
+           "payload pick-up and must learn gravity compensation from reward alone. The README reports its numbers."),
+    ],
+    "03_robustness.ipynb": [
+        md("# 03 — Robustness to disturbances\n\n"
+           "Every policy on the tracking task while one kind of disturbance grows from zero to several times its "
+           "`\"paper\"` value: the ocean current, the parameter uncertainty (masses, hydrodynamic coefficients, "
+           "payload), the sensor noise, and all of them together. Mean joint RMSE with its 95% confidence band "
+           "over the seeds; where each policy breaks down."),
+        code(SETUP + """
+import dataclasses
+from agents import PRETRAINED, load_pretrained
+from agents.pretrained import display_name
+from baselines import CONTROLLERS
+from uwmanip_gym import PROFILES
+
+PAPER = PROFILES["paper"]
+SCALES = [0.0, 1.0, 4.0] if QUICK else [0.0, 1.0, 2.0, 3.0, 4.0, 6.0]
+SEEDS = range(2) if QUICK else range(10)
+ENV = "UWManip-Track-v0"
+GROUPS = {
+    "ocean current": ("current_speed", "current_std", "current_vertical_std"),
+    "parameter uncertainty": ("mass_uncertainty", "hydro_uncertainty", "payload_range", "payload_change_mass"),
+    "sensor noise": ("q_noise_std", "qd_noise_std"),
+}
+
+
+def scaled(group, k):
+    \"\"\"The paper profile with one group of disturbances scaled by k and the others as in the paper.\"\"\"
+    if group == "all":
+        return PAPER.scaled(k)
+    full = PAPER.scaled(k)
+    return dataclasses.replace(PAPER, **{f: getattr(full, f) for f in GROUPS[group]})
+
+
+policies = {name: CONTROLLERS[name].from_env for name in ("PID", "SMC", "TSMC+DOB")}
+for (env_id, algo) in PRETRAINED:
+    if env_id == ENV:
+        policies[display_name(algo)] = (lambda e, a=algo: load_pretrained(ENV, a, env=e))
+print(list(policies))"""),
+        code("""results = {}   # (group, k) -> Evaluation
+for group in list(GROUPS) + ["all"]:
+    for k in SCALES:
+        results[group, k] = evaluate(policies, ENV, SEEDS, env_kwargs={"disturbance": scaled(group, k)},
+                                     keep_traces=False, progress=False)
+print(len(results), "sweep points")"""),
+        code("""fig, axes = plt.subplots(2, 2, figsize=(11, 7.5), sharey=True)
+for ax, group in zip(axes.ravel(), list(GROUPS) + ["all"]):
+    for i, name in enumerate(policies):
+        rows = [next(r for r in results[group, k].summary(["joint_rmse"]) if r["policy"] == name) for k in SCALES]
+        mean = np.array([r["joint_rmse"] for r in rows]); half = np.nan_to_num([r["joint_rmse_ci95"] for r in rows])
+        ax.plot(SCALES, mean, "o-", color=plotting._color(name, i), label=name)
+        ax.fill_between(SCALES, np.maximum(mean - half, 1e-6), mean + half, color=plotting._color(name, i), alpha=0.2)
+    ax.axhline(0.05, color="k", ls=":", lw=0.8)
+    ax.set_yscale("log"); ax.set_title(group); ax.set_xlabel("× the paper's magnitude"); ax.grid(alpha=0.3)
+axes[0, 0].set_ylabel("joint RMSE [rad]"); axes[1, 0].set_ylabel("joint RMSE [rad]")
+axes[0, 0].legend(fontsize=8)
+fig.suptitle("Tracking error as the disturbances grow (mean and 95% CI; dotted: 0.05 rad)"); fig.tight_layout(); plt.show()"""),
+        md("## Where each policy breaks down\n\nThe smallest scale at which the mean joint RMSE exceeds 0.05 rad "
+           "(about 3°) or an episode diverges; \"—\" if it never does within the sweep."),
+        code("""rows = ["| policy | " + " | ".join(list(GROUPS) + ["all"]) + " |", "|---|" + "---|" * (len(GROUPS) + 1)]
+for name in policies:
+    cells = []
+    for group in list(GROUPS) + ["all"]:
+        broke = "—"
+        for k in SCALES:
+            r = next(r for r in results[group, k].summary(["joint_rmse", "diverged"]) if r["policy"] == name)
+            if r["joint_rmse"] > 0.05 or r["diverged"] > 0:
+                broke = f"{k:g}×"
+                break
+        cells.append(broke)
+    rows.append(f"| {name} | " + " | ".join(cells) + " |")
+display(Markdown("\\n".join(rows)))"""),
+        md("## Reading (full mode: 10 seeds per point)\n\n"
+           "* **Ocean current**: up to 2× (a 0.5 m/s mean current) every controller tracks about as in calm "
+           "water; at 4× the errors grow several-fold and at 6× (1.5 m/s) every policy loses the path, as the drag "
+           "torques approach the actuator limits.\n"
+           "* **Parameter uncertainty** (heavier links, larger payloads): PID breaks down first (3×), since its "
+           "integral has to catch up after every pick-up; SMC, TSMC+DOB and the residual agent hold up to 4× and "
+           "break down at 6×, where the payload reaches several kilograms.\n"
+           "* **Sensor noise** up to 6× hardly changes the tracking error of any policy (TSMC+DOB: from about 2.3 "
+           "to 3 mrad); it shows in the torque fluctuation instead (notebook 01, README).\n"
+           "* The **plain PPO agent** is above 0.05 rad even without disturbances; the **residual agent** keeps "
+           "its lead over TSMC+DOB up to about 4× and meets the same limits beyond. The agents were trained on "
+           "the \"paper\" profile only."),
+    ],
+}
+
+
+def build(names, execute: bool) -> None:
+    for name in names:
+        nb = nbformat.v4.new_notebook(cells=NOTEBOOKS[name])
+        nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
+        if execute:
+            t0 = time.perf_counter()
+            NotebookClient(nb, timeout=1800, kernel_name="python3",
+                           resources={"metadata": {"path": str(HERE.parent)}}).execute()
+            print(f"{name}: executed in {time.perf_counter() - t0:.0f} s"
+                  f"{' (quick mode)' if os.environ.get('UWMANIP_QUICK') == '1' else ''}")
+        nbformat.write(nb, HERE / name)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("names", nargs="*", default=list(NOTEBOOKS), help="notebooks to build (default: all)")
+    parser.add_argument("--execute", action="store_true", help="run them and store the outputs")
+    args = parser.parse_args()
+    build(args.names, args.execute)
+
+
+if __name__ == "__main__":
+    main()
