@@ -25,7 +25,6 @@ import time
 import gymnasium as gym
 import numpy as np
 
-import uwmanip_gym
 
 ENV_ID = "UWManip-Track-v0"
 

@@ -84,7 +84,7 @@ def main() -> None:
     rel = np.abs(D_kernel - D_ref).max(axis=1) / scale
     rel_ref = np.abs(D_ref2 - D_ref).max(axis=1) / scale
     print(f"{n} random states, reference: midpoint rule with {args.strips} strips per link")
-    print(f"  relative error of the 4-point Gauss kernel, max_j |D_j - D_ref_j| / max_j |D_ref_j|:")
+    print("  relative error of the 4-point Gauss kernel, max_j |D_j - D_ref_j| / max_j |D_ref_j|:")
     print(f"    max {rel.max():.2e}   99th percentile {np.quantile(rel, 0.99):.2e}   median {np.median(rel):.2e}")
     groups = (("still water", slice(0, n // 4)), ("slow arm in a current", slice(n // 4, n // 2)),
               ("moving arm in a current", slice(n // 2, n)))

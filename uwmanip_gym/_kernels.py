@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 # ---- coefficient vector layout (see model.coefficients) -------------------------------------------------------
 C_D1, C_L2, C_L3 = 0, 1, 2                  # column height, link lengths [m]
