@@ -25,6 +25,7 @@ import time
 import gymnasium as gym
 import numpy as np
 
+import uwmanip_gym  # noqa: F401  (registers the envs)
 
 ENV_ID = "UWManip-Track-v0"
 
