@@ -198,3 +198,27 @@ def test_every_shipped_agent_loads_and_runs_an_episode(key):
 def test_load_pretrained_unknown_key():
     with pytest.raises(KeyError, match="available"):
         load_pretrained("UWManip-Track-v0", "a2c")
+
+
+def test_save_load_round_trip_gives_identical_actions(tmp_path):
+    """An in-memory policy and the one read back from disk act identically (model, statistics, residual)."""
+    from stable_baselines3 import PPO
+
+    from agents.features import ErrorFeaturesWrapper as Features
+
+    env = gym.make("UWManip-Track-v0")
+    model = PPO("MlpPolicy", Features(gym.make("UWManip-Track-v0")), seed=3, device="cpu",
+                policy_kwargs={"net_arch": [16, 16]})
+    rng = np.random.default_rng(0)
+    rms = (rng.normal(size=21).astype(np.float32), rng.uniform(0.5, 2.0, 21).astype(np.float32))
+    original = AgentPolicy(model, rms, residual=("PID", 0.2), design=env, features=True)
+    original.save(tmp_path / "p", "ppo")
+    loaded = AgentPolicy.load(tmp_path / "p", design=env)
+    obs, _ = env.reset(seed=4)
+    start = np.array([True])
+    for _ in range(30):
+        a, _ = original.predict(obs, episode_start=start)
+        b, _ = loaded.predict(obs, episode_start=start)
+        np.testing.assert_array_equal(a, b)
+        start = np.array([False])
+        obs, *_ = env.step(a)
