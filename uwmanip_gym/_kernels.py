@@ -208,25 +208,23 @@ def rk4(c, x, t1, t2, t3, vx, vy, vz, dt, nsub):
 
 # ---- kinematics -----------------------------------------------------------------------------------------------
 @njit(cache=True)
+def arm_trig(q1, q2, q3):
+    """sin and cos of q1, q2 and q2 + q3: (s1, c1, s2, c2, s23, c23)."""
+    return math.sin(q1), math.cos(q1), math.sin(q2), math.cos(q2), math.sin(q2 + q3), math.cos(q2 + q3)
+
+
+@njit(cache=True)
 def tip_position(c, q1, q2, q3):
     """Forward kinematics of the tip in the base frame."""
-    c2 = math.cos(q2)
-    s2 = math.sin(q2)
-    c23 = math.cos(q2 + q3)
-    s23 = math.sin(q2 + q3)
+    s1, c1, s2, c2, s23, c23 = arm_trig(q1, q2, q3)
     rad = c[C_L2] * c2 + c[C_L3] * c23
-    return math.cos(q1) * rad, math.sin(q1) * rad, c[C_D1] + c[C_L2] * s2 + c[C_L3] * s23
+    return c1 * rad, s1 * rad, c[C_D1] + c[C_L2] * s2 + c[C_L3] * s23
 
 
 @njit(cache=True)
 def tip_jacobian(c, q1, q2, q3, J):
     """Write the 3x3 tip Jacobian d p / d q into J."""
-    s1 = math.sin(q1)
-    c1 = math.cos(q1)
-    c2 = math.cos(q2)
-    s2 = math.sin(q2)
-    c23 = math.cos(q2 + q3)
-    s23 = math.sin(q2 + q3)
+    s1, c1, s2, c2, s23, c23 = arm_trig(q1, q2, q3)
     L2 = c[C_L2]
     L3 = c[C_L3]
     rad = L2 * c2 + L3 * c23
@@ -271,14 +269,9 @@ def inverse_kinematics(c, x, y, z, elbow, clip, out):
 
 
 @njit(cache=True)
-def _joint_rates_of_tip(c, q1, q2, q3, bx, by, bz):
-    """Solve J(q) qd = b using the arm's structure: the t-component gives qd1, the (r, z) plane a 2x2 system."""
-    s1 = math.sin(q1)
-    c1 = math.cos(q1)
-    c2 = math.cos(q2)
-    s2 = math.sin(q2)
-    c23 = math.cos(q2 + q3)
-    s23 = math.sin(q2 + q3)
+def _joint_rates_of_tip(c, s1, c1, s2, c2, s23, c23, bx, by, bz):
+    """Solve J(q) qd = b using the arm's structure (trig of q given): the t-component gives qd1, the (r, z)
+    plane a 2x2 system."""
     L2 = c[C_L2]
     L3 = c[C_L3]
     rad = L2 * c2 + L3 * c23
@@ -319,16 +312,11 @@ def reference(c, task, t, ref, ee_ref):
     inverse_kinematics(c, p[0], p[1], p[2], task[T_ELBOW], True, ref)
     dq1 = ref[0] - task[T_AZ]
     ref[0] = task[T_AZ] + dq1 - 2.0 * math.pi * math.floor(dq1 / (2.0 * math.pi) + 0.5)
-    q1, q2, q3 = ref[0], ref[1], ref[2]
-    w1, w2, w3 = _joint_rates_of_tip(c, q1, q2, q3, p[3], p[4], p[5])
+    trig = arm_trig(ref[0], ref[1], ref[2])
+    s1, c1, s2, c2, s23, c23 = trig
+    w1, w2, w3 = _joint_rates_of_tip(c, *trig, p[3], p[4], p[5])
     ref[3], ref[4], ref[5] = w1, w2, w3
     # tip acceleration at zero joint acceleration, Jdot(q, qd) qd
-    s1 = math.sin(q1)
-    c1 = math.cos(q1)
-    s2 = math.sin(q2)
-    c2 = math.cos(q2)
-    s23 = math.sin(q2 + q3)
-    c23 = math.cos(q2 + q3)
     L2 = c[C_L2]
     L3 = c[C_L3]
     w23 = w2 + w3
@@ -338,7 +326,7 @@ def reference(c, task, t, ref, ee_ref):
     bx = -c1 * rad * w1 * w1 - 2.0 * s1 * w1 * rad_d + c1 * rad_dd
     by = -s1 * rad * w1 * w1 + 2.0 * c1 * w1 * rad_d + s1 * rad_dd
     bz = -(L2 * s2 * w2 * w2 + L3 * s23 * w23 * w23)
-    ref[6], ref[7], ref[8] = _joint_rates_of_tip(c, q1, q2, q3, p[6] - bx, p[7] - by, p[8] - bz)
+    ref[6], ref[7], ref[8] = _joint_rates_of_tip(c, *trig, p[6] - bx, p[7] - by, p[8] - bz)
 
 
 @njit(cache=True)
