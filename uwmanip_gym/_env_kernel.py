@@ -92,13 +92,6 @@ def counter_normal_pair(key, m):
 
 
 @njit(cache=True)
-def counter_normal(key, n):
-    """Standard normal number n of the stream with the given key."""
-    z0, z1 = counter_normal_pair(key, n // 2)
-    return z0 if n % 2 == 0 else z1
-
-
-@njit(cache=True)
 def _normal3(key, m):
     """Three normals from pairs 2m and 2m + 1 (normals 4m .. 4m + 2 of the stream)."""
     z0, z1 = counter_normal_pair(key, 2 * m)
