@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import os
 import sys
 import time
 from pathlib import Path
@@ -20,12 +21,33 @@ PAIRED_METRICS = ("joint_rmse", "task_rmse", "settling_time", "overshoot", "stea
 
 
 def _write_csv(path: Path, rows: list[dict]) -> None:
-    if not rows:
-        return
-    with open(path, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
+    """Atomically; no rows gives an empty file (not a stale one from an earlier run)."""
+    from uwmanip_gym.atomic import atomic_open
+
+    with atomic_open(path, "w", newline="") as f:
+        if rows:
+            w = csv.DictWriter(f, fieldnames=list(rows[0]))
+            w.writeheader()
+            w.writerows(rows)
+
+
+def _compare_errors(args: argparse.Namespace) -> str | None:
+    """What is wrong with compare's arguments, or None; checked before anything runs or is created."""
+    if args.seeds < 1:
+        return f"--seeds must be >= 1 (the number of episodes per policy and task), got {args.seeds}"
+    if args.seed_start < 0:
+        return f"--seed-start must be >= 0, got {args.seed_start}"
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        return f"--out {args.out!r} exists and is not a folder (compare writes a folder of results)"
+    probe = out
+    while not probe.exists() and probe != probe.parent:
+        probe = probe.parent
+    if not probe.is_dir():
+        return f"--out {args.out!r}: {probe} is a file, not a folder"
+    if not os.access(probe, os.W_OK | os.X_OK):
+        return f"--out {args.out!r}: cannot create or write files in {probe}"
+    return None
 
 
 def _agent_factory(env_id: str, algo: str):
@@ -34,16 +56,21 @@ def _agent_factory(env_id: str, algo: str):
     return lambda env: load_pretrained(env_id, algo, env=env)
 
 
-DEFAULT_CONTROLLERS = ("PID", "SMC", "TSMC+DOB")
+DEFAULT_CONTROLLERS = ("PID", "SMC", "TSMC+DOB", "CTC", "CTC+DOB")   # NMPC, NMPC+DOB, TSMC+DOB+eq: opt-in
+FIGURE_SEEDS = 30           # the figures draw the first this many seeds (so memory does not grow with --seeds)
 
 
 def _policies_per_env(env_ids: list[str], names: list[str] | None, with_agents: bool) -> dict[str, dict]:
     """name -> policy factory, per env id: controllers everywhere, each shipped agent on its own env only.
 
-    ``names`` None means the paper's three controllers plus (unless not with_agents) every shipped agent;
-    otherwise exactly the named controllers and agents (agents by display name, e.g. "PPO")."""
+    ``names`` None means DEFAULT_CONTROLLERS plus (unless not with_agents) every shipped agent;
+    otherwise exactly the named controllers and agents (agents by display name, e.g. "PPO").
+
+    Raises:
+        agents.pretrained.MissingAgentError: a selected shipped agent's files are missing (checked here, before
+            any episode runs, so that an incomplete installation never silently drops an agent)."""
     from agents.pretrained import PRETRAINED, display_name
-    from baselines import CONTROLLERS
+    from baselines import ALL_CONTROLLERS as CONTROLLERS
 
     out = {}
     for env_id in env_ids:
@@ -52,38 +79,64 @@ def _policies_per_env(env_ids: list[str], names: list[str] | None, with_agents: 
         for (agent_env, algo) in PRETRAINED:
             shown = display_name(algo)
             if agent_env == env_id and ((names is None and with_agents) or (names is not None and shown in names)):
+                PRETRAINED[(agent_env, algo)]          # raises MissingAgentError if the files are missing
                 pol[shown] = _agent_factory(env_id, algo)
         out[env_id] = pol
     return out
 
 
 def compare(args: argparse.Namespace) -> int:
+    error = _compare_errors(args)
+    if error:
+        print(f"uwmanip compare: {error}", file=sys.stderr)
+        return 2
     import matplotlib
 
     matplotlib.use("Agg")                          # files only, no window
     import uwmanip_gym.plotting as plots
-    from baselines import CONTROLLERS
+    from baselines import ALL_CONTROLLERS as CONTROLLERS
+    from baselines import MPC_CONTROLLERS
     from baselines.claims import paper_claims
+    from uwmanip_gym.atomic import atomic_write_text
     from uwmanip_gym.evaluation import Evaluation, evaluate
 
     from agents.pretrained import PRETRAINED, display_name
 
     env_ids = [TASK_IDS[t] for t in args.tasks]
     known = list(CONTROLLERS) + sorted({display_name(algo) for _, algo in PRETRAINED})
+    if set(args.policies or ()) & set(MPC_CONTROLLERS):
+        from baselines.nmpc import import_casadi
+
+        try:
+            import_casadi()
+        except ImportError as err:
+            print(f"uwmanip compare: {err}", file=sys.stderr)
+            return 2
     unknown = set(args.policies or ()) - set(known)
     if unknown:
         print(f"uwmanip compare: unknown policies {sorted(unknown)}; known: {known}", file=sys.stderr)
         return 2
-    per_env = _policies_per_env(env_ids, args.policies, not args.no_agents)
+    from agents.pretrained import MissingAgentError
+
+    try:
+        per_env = _policies_per_env(env_ids, args.policies, not args.no_agents)
+    except MissingAgentError as err:               # an incomplete installation: one clear line, no traceback
+        print(f"uwmanip compare: {err}", file=sys.stderr)
+        return 2
+    idle = [env_id for env_id in env_ids if not per_env[env_id]]
+    if idle:                                       # e.g. an agent asked for on a task it was not trained for
+        print(f"uwmanip compare: none of the policies {args.policies} runs on {idle} (a shipped agent runs only "
+              f"on its own task: {sorted(PRETRAINED)})", file=sys.stderr)
+        return 2
     policies = list(dict.fromkeys(name for pol in per_env.values() for name in pol))
     seeds = list(range(args.seed_start, args.seed_start + args.seeds))
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     episodes = []
     for env_id in env_ids:
         episodes += evaluate(per_env[env_id], env_id, seeds, env_kwargs={"disturbance": args.disturbance},
-                             progress=not args.no_progress).episodes
+                             progress=not args.no_progress, keep_traces=seeds[:FIGURE_SEEDS],
+                             batched=False if args.per_episode else None).episodes
     ev = Evaluation(episodes)
     wall = time.perf_counter() - t0
 
@@ -91,6 +144,7 @@ def compare(args: argparse.Namespace) -> int:
     paired = [ev.paired(m, "TSMC+DOB", other, env_id) for env_id in env_ids for m in PAIRED_METRICS
               for other in per_env[env_id] if other != "TSMC+DOB" and "TSMC+DOB" in per_env[env_id]]
     claims = paper_claims(ev)
+    out.mkdir(parents=True, exist_ok=True)         # only now: a refused or failed run leaves no empty folder
     ev.to_csv(out / "episodes.csv")
     _write_csv(out / "summary.csv", ev.summary())
     _write_csv(out / "paired.csv", paired)
@@ -101,7 +155,7 @@ def compare(args: argparse.Namespace) -> int:
              f"({len(seeds)} episodes per policy and task)", "", "Mean ± 95% confidence interval over the seeds.",
              "", table, "", "## The paper's claims", "", "| claim | verdict | evidence |", "|---|---|---|"]
     lines += [f"| {c['claim']} | {c['verdict']} | {c['evidence']} |" for c in claims]
-    (out / "report.md").write_text("\n".join(lines) + "\n")
+    atomic_write_text(out / "report.md", "\n".join(lines) + "\n")
 
     if not args.no_figures:
         for env_id in env_ids:
@@ -123,23 +177,43 @@ def train_command(args: argparse.Namespace) -> int:
     import json
     import shlex
 
-    from agents.pretrained import PRETRAINED_DIR
-    from agents.train import copy_policy, train
+    from agents.train import TrainingInterrupted, check_export, export_policy, plan_run, train
 
     command = "uwmanip " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if args.command_line is None \
         else args.command_line
-    run = train(args.algo, args.env, timesteps=args.timesteps, seed=args.seed, residual=args.residual,
-                hyperparams=args.hyperparams, runs_dir=args.runs_dir, tensorboard=args.tensorboard,
-                eval_every=args.eval_every, progress=not args.no_progress, command=command)
+    if args.resume is None and args.algo is None:
+        print("uwmanip train: --algo is required (or --resume RUN_DIR to continue a run)", file=sys.stderr)
+        return 2
+    env_id = args.env if args.env is not None or args.resume is not None else "UWManip-Track-v0"
+    kwargs = dict(algo=args.algo, env_id=env_id, timesteps=args.timesteps, seed=args.seed, residual=args.residual,
+                  hyperparams=args.hyperparams, runs_dir=args.runs_dir, tensorboard=args.tensorboard,
+                  eval_every=args.eval_every, resume=args.resume)
+    try:                                           # every check before anything is trained or created
+        plan = plan_run(**kwargs)
+        if args.export is not None:
+            check_export(args.export, args.overwrite, key=(plan.env_id, plan.name))
+    except ValueError as exc:
+        print(f"uwmanip train: {exc}", file=sys.stderr)
+        return 2
+    try:
+        run = train(**kwargs, progress=not args.no_progress, command=command)
+    except TrainingInterrupted as exc:
+        print(f"uwmanip train: {exc}", file=sys.stderr)
+        return 130
     meta = json.loads((run / "run.json").read_text())
     best = max(meta["eval_history"], key=lambda h: h["return"])
     print(f"run {run}: {meta['timesteps']} steps in {meta['wall_time_s']:.0f} s; best validation return "
           f"{best['return']:.2f} (joint RMSE {best['joint_rmse']:.4g} rad) at {best['timesteps']} steps")
-    if args.export:
-        dst = PRETRAINED_DIR / args.export
-        copy_policy(run / "best", dst, {"env_id": meta["env_id"], "name": meta["name"], "command": meta["command"],
-                                        "wall_time_s": meta["wall_time_s"], "trained_timesteps": meta["timesteps"],
-                                        "seed": meta["seed"], "validation": best})
+    if args.export is not None:
+        try:
+            dst = export_policy(run / "best", args.export, {
+                "env_id": meta["env_id"], "name": meta["name"], "command": meta["command"],
+                "wall_time_s": meta["wall_time_s"], "trained_timesteps": meta["timesteps"], "seed": meta["seed"],
+                "validation": best, "commands": [s["command"] for s in meta["segments"]]},
+                overwrite=args.overwrite, key=(meta["env_id"], meta["name"]))
+        except (ValueError, OSError) as exc:
+            print(f"uwmanip train: the run is saved in {run}, but the export failed: {exc}", file=sys.stderr)
+            return 1
         print(f"exported the best model to {dst}")
     return 0
 
@@ -161,44 +235,96 @@ def build_parser() -> argparse.ArgumentParser:
                                                          "(default: 30)")
     c.add_argument("--seed-start", type=int, default=0, help="first seed (default: 0)")
     c.add_argument("--policies", nargs="+", default=None,
-                   help="policies to compare: controllers (PID SMC TSMC+DOB TSMC+DOB+eq) and shipped agents by name "
-                        "(e.g. PPO); default: PID SMC TSMC+DOB and every shipped agent on its own task")
+                   help="policies to compare: controllers (PID SMC TSMC+DOB TSMC+DOB+eq CTC CTC+DOB, and NMPC "
+                        "NMPC+DOB, a few ms a step, with the mpc extra) and shipped agents by name (e.g. PPO); "
+                        "default: PID SMC TSMC+DOB CTC CTC+DOB and every shipped agent on its own task")
     c.add_argument("--no-agents", action="store_true",
                    help="with the default policies, leave out the shipped RL agents (agents.PRETRAINED)")
     c.add_argument("--out", default="results/compare", help="output folder (default: results/compare)")
     c.add_argument("--no-figures", action="store_true", help="skip the figures")
     c.add_argument("--no-progress", action="store_true", help="no progress bar")
+    c.add_argument("--per-episode", action="store_true",
+                   help="run every episode on its own in the single env (the reference path, about 10x slower; "
+                        "same results) instead of all seeds of a policy together in the vector env")
     c.set_defaults(func=compare)
 
     t = sub.add_parser(
         "train", help="train an SB3 agent (SAC, TD3, PPO), optionally residual on a controller",
         description="Train on the native batched env with the hyperparameters of agents/hyperparams/<algo>.yml "
                     "(rl-zoo3 layout), evaluate on fixed validation seeds during training and keep the best "
-                    "model; the run goes to runs/<env>__<algo>__<seed>__<time>/.")
-    t.add_argument("--algo", required=True, choices=["sac", "td3", "ppo"], help="the SB3 algorithm")
-    t.add_argument("--env", default="UWManip-Track-v0", choices=list(ENV_IDS), help="env id (default: Track)")
-    t.add_argument("--timesteps", type=int, default=None, help="training steps (default: the config's n_timesteps)")
-    t.add_argument("--seed", type=int, default=0, help="seed of the run (algorithm, networks, episodes)")
+                    "model; the run goes to runs/<env>__<algo>__<seed>__<time>/. Ctrl-C saves the run (final/, "
+                    "checkpoint/, run.json marked interrupted) and exits with 130; --resume continues it.")
+    t.add_argument("--algo", default=None, choices=["sac", "td3", "ppo"],
+                   help="the SB3 algorithm (required unless --resume)")
+    t.add_argument("--env", default=None, choices=list(ENV_IDS), help="env id (default: UWManip-Track-v0)")
+    t.add_argument("--timesteps", type=int, default=None,
+                   help="training steps (default: the config's n_timesteps; with --resume, the run's total). SB3 "
+                        "stops between rollouts: PPO rounds up to whole rollouts of n_envs x n_steps (below one "
+                        "rollout it reduces n_steps), SAC/TD3 to multiples of n_envs; a printed note says so")
+    t.add_argument("--seed", type=int, default=None, help="seed of the run (algorithm, networks, episodes; default 0)")
     t.add_argument("--residual", default=None, metavar="CONTROLLER",
                    help="train a residual agent on top of this controller (TSMC+DOB, PID, ...); hyperparameters "
                         "then come from <algo>_residual.yml")
     t.add_argument("--hyperparams", default=None, help="a YAML file in rl-zoo3's layout instead of the default")
     t.add_argument("--runs-dir", default="runs", help="where runs go (default: runs)")
     t.add_argument("--tensorboard", action="store_true", help="write TensorBoard logs into the run folder")
-    t.add_argument("--eval-every", type=int, default=None, help="evaluate every N steps (default: 10 per run)")
+    t.add_argument("--eval-every", type=int, default=None,
+                   help="evaluate every N steps, at the next rollout boundary (default: 10 per run)")
+    t.add_argument("--resume", default=None, metavar="RUN_DIR",
+                   help="continue an interrupted run in its folder (same step count, optimiser state, replay "
+                        "buffer, normalisation, evaluation history); its settings are kept, so leave out --algo, "
+                        "--env, --seed, --residual, --hyperparams; --timesteps sets a new total")
     t.add_argument("--export", default=None, metavar="NAME",
-                   help="copy the best model to agents/pretrained/NAME (to ship it)")
+                   help="copy the best model to agents/pretrained/NAME (to ship it); NAME: lower-case letters, "
+                        "digits and _, no path. Checked before training: an existing NAME is refused unless "
+                        "--overwrite is given and it holds only what export writes (model.zip, obs_rms.npz, "
+                        "policy.json); then only those files are replaced, nothing else is deleted")
+    t.add_argument("--overwrite", action="store_true", help="let --export replace an earlier export of NAME")
     t.add_argument("--command-line", default=None, help=argparse.SUPPRESS)
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
     t.set_defaults(func=train_command)
+
+    w = sub.add_parser(
+        "sweep", help="run a sweep spec (policies x env ids x disturbances x seeds) on Ray Tune",
+        description="Train and evaluate every trial of SPEC (one per policy, env id, disturbance and training "
+                    "seed) on Ray Tune: locally in this process by default, on a cluster with --address. Writes "
+                    "trials.csv, summary.csv (mean and IQM with bootstrap intervals), report.md, figures and the "
+                    "trained models to --out. See docs/sweeps.md.")
+    w.add_argument("spec", help="the sweep spec (YAML; e.g. sweeps/quick.yml)")
+    w.add_argument("--address", default=None,
+                   help="a Ray cluster to run on: auto, ray://HOST:10001 or HOST:PORT (default: start Ray here)")
+    w.add_argument("--out", default=None, help="output folder (default: results/sweeps/<name>)")
+    w.add_argument("--resume", action="store_true",
+                   help="continue the interrupted sweep in --out (same spec): finished trials are not rerun")
+    w.add_argument("--retry-failed", action="store_true", help="with --resume, run the failed trials again")
+    w.add_argument("--max-concurrent", type=int, default=None, metavar="K",
+                   help="at most K trials at once (default: as many as the CPUs allow)")
+    w.add_argument("--storage", default=None,
+                   help="where Tune keeps its state and the trials' folders (default: --out); on a cluster "
+                        "without a shared file system, a URI every node can write, e.g. s3://bucket/sweeps")
+    w.add_argument("--verbose", type=int, choices=(0, 1, 2), default=1, help="Tune's output (default: 1)")
+    w.add_argument("--no-figures", action="store_true", help="skip the figures")
+    w.set_defaults(func=sweep_command)
     return parser
+
+
+def sweep_command(args: argparse.Namespace) -> int:
+    from agents.sweep import SpecError, SweepError, run_sweep
+    from agents.sweep.runner import describe
+
+    try:
+        result = run_sweep(args.spec, out=args.out, address=args.address, resume=args.resume,
+                           max_concurrent=args.max_concurrent, retry_failed=args.retry_failed,
+                           storage=args.storage, verbose=args.verbose, figures=not args.no_figures)
+    except (SpecError, SweepError) as exc:
+        print(f"uwmanip sweep: {exc}", file=sys.stderr)
+        return 2
+    print(describe(result))
+    return 130 if result.interrupted else (1 if result.failed else 0)
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    if getattr(args, "seeds", 1) < 1:
-        print("uwmanip: --seeds must be >= 1", file=sys.stderr)
-        return 2
     return args.func(args)
 
 

@@ -1,29 +1,100 @@
 """The trained agents shipped with the package, as self-contained policies.
 
 Each folder of ``agents/pretrained/`` holds one agent (``model.zip``, the observation statistics and
-``policy.json`` with the env id, the algorithm name, the exact training command and its wall time). ``PRETRAINED``
-lists them by ``(env_id, algo)``; a residual agent's algo name contains "residual".
+``policy.json`` with the env id, the algorithm name, the exact training command and its wall time).
+``SHIPPED_AGENTS`` is the manifest of the agents the package ships: ``PRETRAINED`` always lists them by
+``(env_id, algo)`` (a residual agent's algo name contains "residual"), and reading an entry whose files are
+missing (a broken installation) raises :class:`MissingAgentError` instead of leaving the agent out. Folders of
+agents exported later (``uwmanip train --export``) are listed after the shipped ones.
 """
 
 from __future__ import annotations
 
 import json
+import warnings
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 
-__all__ = ["PRETRAINED", "PRETRAINED_DIR", "display_name", "load_pretrained"]
+__all__ = ["AGENT_FILES", "PRETRAINED", "PRETRAINED_DIR", "SHIPPED_AGENTS", "MissingAgentError", "PretrainedAgents",
+           "display_name", "load_pretrained"]
 
 PRETRAINED_DIR = Path(__file__).parent / "pretrained"
 
+# folder -> (env_id, algo): the agents this package ships (README, docs/agents.md). A new shipped agent is added
+# here and to pyproject's package-data patterns (tests/test_packaging.py checks both against the folders).
+SHIPPED_AGENTS: dict[str, tuple[str, str]] = {
+    "track_ppo": ("UWManip-Track-v0", "ppo"),
+    "track_ppo_residual_tsmc": ("UWManip-Track-v0", "ppo-residual-tsmc+dob"),
+    "position_ppo_residual_tsmc": ("UWManip-Position-v0", "ppo-residual-tsmc+dob"),
+}
+AGENT_FILES = ("model.zip", "obs_rms.npz", "policy.json")     # every shipped agent normalises its observations
 
-def _scan() -> dict[tuple[str, str], Path]:
-    found = {}
-    for meta_file in sorted(PRETRAINED_DIR.glob("*/policy.json")):
-        meta = json.loads(meta_file.read_text())
-        found[(meta["env_id"], meta["name"])] = meta_file.parent
-    return found
+
+class MissingAgentError(FileNotFoundError):
+    """A shipped agent's folder or files are missing: the installation is incomplete."""
 
 
-PRETRAINED: dict[tuple[str, str], Path] = _scan()
+def _check_folder(folder: Path, key: tuple[str, str]) -> Path:
+    """``folder`` if it holds a complete agent whose policy.json names ``key``, else MissingAgentError."""
+    missing = [name for name in AGENT_FILES if not (folder / name).is_file()]
+    if missing:
+        what = "folder" if not folder.is_dir() else ", ".join(missing)
+        raise MissingAgentError(
+            f"shipped agent {key} is missing its {what} in {folder}: the installation is incomplete; reinstall "
+            f"uwmanip-gym (pip install --force-reinstall 'uwmanip-gym[rl]' or the wheel it came from), or in a "
+            f"source checkout restore agents/pretrained/ (git checkout -- agents/pretrained)")
+    meta = json.loads((folder / "policy.json").read_text())
+    if (meta.get("env_id"), meta.get("name")) != key:
+        raise MissingAgentError(f"{folder / 'policy.json'} describes agent {(meta.get('env_id'), meta.get('name'))},"
+                                f" but the package ships {key} in that folder: restore agents/pretrained/ or reinstall")
+    return folder
+
+
+class PretrainedAgents(Mapping):
+    """``(env_id, algo)`` -> agent folder: the shipped agents (always listed), then any exported later.
+
+    Looking up a shipped agent checks its files, so a broken installation fails loudly (MissingAgentError)."""
+
+    def __init__(self, root: Path, shipped: Mapping[str, tuple[str, str]]):
+        self.root = Path(root)
+        self._folders = {key: self.root / name for name, key in shipped.items()}
+        self._shipped = set(self._folders)
+        for meta_file in sorted(self.root.glob("*/policy.json")):
+            if meta_file.parent.name in shipped:
+                continue
+            meta = json.loads(meta_file.read_text())
+            key = (meta["env_id"], meta["name"])
+            if key in self._folders:
+                warnings.warn(f"agent folder {meta_file.parent} is ignored: {key} is already "
+                              f"{self._folders[key]}", RuntimeWarning, stacklevel=2)
+                continue
+            self._folders[key] = meta_file.parent
+
+    def __getitem__(self, key: tuple[str, str]) -> Path:
+        if key not in self._folders:
+            raise KeyError(f"no shipped agent for {key}; available: {sorted(self._folders)}")
+        folder = self._folders[key]
+        return _check_folder(folder, key) if key in self._shipped else folder
+
+    def __contains__(self, key) -> bool:
+        return key in self._folders
+
+    def __iter__(self) -> Iterator[tuple[str, str]]:
+        return iter(self._folders)
+
+    def __len__(self) -> int:
+        return len(self._folders)
+
+    def __repr__(self) -> str:
+        return f"PretrainedAgents({sorted(self._folders)})"
+
+    def check(self) -> None:
+        """Raise MissingAgentError if any shipped agent is incomplete."""
+        for key in self:
+            self[key]
+
+
+PRETRAINED = PretrainedAgents(PRETRAINED_DIR, SHIPPED_AGENTS)
 
 
 def display_name(algo: str) -> str:
@@ -41,11 +112,14 @@ def load_pretrained(env_id: str, algo: str, env=None):
         env_id: a registered uwmanip id.
         algo: the agent's algorithm name (a key of ``PRETRAINED`` with env_id).
         env: the env it will act in (its nominal model and layout build the residual controller and the
-            features); default: ``gym.make(env_id)``.
+            features; it must give the observation layout the agent was trained on); default:
+            ``gym.make(env_id)``.
+
+    Raises:
+        KeyError: no agent for (env_id, algo).
+        MissingAgentError: the agent's files are missing (an incomplete installation).
     """
-    key = (env_id, algo)
-    if key not in PRETRAINED:
-        raise KeyError(f"no shipped agent for {key}; available: {sorted(PRETRAINED)}")
+    folder = PRETRAINED[(env_id, algo)]
     from agents.policy import AgentPolicy       # SB3 and torch are imported only when an agent is loaded
 
     if env is None:
@@ -54,4 +128,4 @@ def load_pretrained(env_id: str, algo: str, env=None):
         import uwmanip_gym  # noqa: F401  (registers the envs)
 
         env = gym.make(env_id)
-    return AgentPolicy.load(PRETRAINED[key], design=env)
+    return AgentPolicy.load(folder, design=env)

@@ -1,42 +1,89 @@
 """Training of SB3 agents on the native batched env, with periodic evaluation on fixed seeds.
 
     uwmanip train --algo sac --env UWManip-Track-v0 --timesteps 200000 --seed 0 [--residual TSMC+DOB]
+    uwmanip train --resume runs/UWManip-Track-v0__sac__0__1718000000123     # continue after Ctrl-C
 
-A run is named ``<env>__<algo>__<seed>__<unix time>`` under ``runs/``. It keeps ``best/`` (the best mean return
-on the validation seeds) and ``final/``, each a self-contained :class:`~agents.policy.AgentPolicy` folder, and
-``run.json`` (the command, the resolved hyperparameters, the evaluation history and the wall time).
+A run is the folder ``<env>__<algo>__<seed>__<unix time in ms>`` under ``runs/`` (CleanRL's layout; ``-1``,
+``-2``, ... is appended when two runs start in the same millisecond: the folder is claimed by an atomic mkdir, so
+concurrent runs never share one). It holds
+
+* ``best/`` (the best mean return on the validation seeds) and ``final/``, each a self-contained
+  :class:`~agents.policy.AgentPolicy` folder (``model.zip``, ``obs_rms.npz``, ``policy.json``);
+* ``checkpoint/``: the full SB3 model (its optimiser state included), the VecNormalize statistics
+  (``vecnormalize.pkl``) and, for SAC and TD3, the replay buffer (``replay_buffer.pkl``): what ``--resume``
+  continues from;
+* ``config.yml`` (the resolved hyperparameters) and ``run.json``: ``status`` (running, completed, interrupted,
+  failed), the command, the step counts, the evaluation history, the best return and the wall time, with one
+  entry per segment (the first run and each resume) in ``segments``.
+
+Step counts. SB3 stops only between rollouts: PPO collects n_envs x n_steps steps per rollout, SAC and TD3
+n_envs x train_freq. A request below one PPO rollout reduces n_steps (and batch_size) so that one rollout fits;
+otherwise the run rounds up to whole rollouts. Either way one line says so, and run.json keeps
+``timesteps_requested``, ``timesteps_planned`` and the note.
+
+Evaluations. By default ten per run, at the first rollout boundary past each tenth (a policy changes only at
+updates, so PPO evaluates at most once per rollout: a run of fewer than ten rollouts gets one per rollout), and
+always one of the final policy.
+
+Ctrl-C. The first stops the run at the next env step: ``final/``, ``checkpoint/`` and ``run.json`` (status
+"interrupted") are saved and :class:`TrainingInterrupted` is raised (``uwmanip train`` exits with 130 and prints
+the command that resumes). PPO discards the steps of its unfinished rollout (they were never trained on). A
+second Ctrl-C aborts at once. ``resume=`` continues the same run in the same folder: same step count, optimiser
+state, replay buffer, normalisation statistics, evaluation history and best model, up to the original total
+unless ``timesteps`` says otherwise. A resumed run is not bit-identical to an uninterrupted one (its envs start
+new episodes, from seeds of their own).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
+import os
+import re
 import shlex
+import shutil
+import signal
+import socket
 import sys
+import tempfile
+import threading
 import time
-from dataclasses import asdict
+import uuid
+from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.noise import NormalActionNoise
+from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
-from agents.config import HYPERPARAMS_DIR, load_config, to_yaml
+from agents.config import HYPERPARAMS_DIR, TrainConfig, load_config, to_yaml
 from agents.features import ErrorFeatures
 from agents.policy import ALGORITHMS, AgentPolicy
 from agents.residual import ResidualVecEnv
 from agents.vec_env import make_sb3_vec_env
 from baselines import CONTROLLERS
+from uwmanip_gym import ENV_IDS
+from uwmanip_gym.atomic import atomic_write_text
 from uwmanip_gym.evaluation import evaluate
 
-__all__ = ["TRAIN_SEED_BASE", "VALIDATION_SEEDS", "algo_name", "train"]
+__all__ = ["EXPORT_FILES", "TRAIN_SEED_BASE", "VALIDATION_SEEDS", "RunPlan", "TrainingInterrupted", "algo_name",
+           "check_export", "export_policy", "make_run_dir", "plan_run", "train"]
 
-# Training episodes are seeded from TRAIN_SEED_BASE + 1000 * seed (and then from the envs' own generators), so
-# they never coincide with the evaluation seeds of `uwmanip compare` (0, 1, ...) or the validation seeds.
+# Training episodes are seeded from TRAIN_SEED_BASE + 1000 * seed (+ 100 per resume; then from the envs' own
+# generators), so they never coincide with the evaluation seeds of `uwmanip compare` (0, 1, ...) or the
+# validation seeds.
 TRAIN_SEED_BASE = 1_000_000
 VALIDATION_SEEDS = tuple(range(900, 905))
+EVALUATIONS_PER_RUN = 10
+RUN_FILE = "run.json"
+CHECKPOINT = "checkpoint"
+# What an exported agent folder holds; export replaces these files and nothing else.
+EXPORT_FILES = ("model.zip", "obs_rms.npz", "policy.json")
+EXPORT_NAME = re.compile(r"[a-z0-9][a-z0-9_]*")
 
 
 def algo_name(algo: str, residual: str | None) -> str:
@@ -44,19 +91,359 @@ def algo_name(algo: str, residual: str | None) -> str:
     return algo if residual is None else f"{algo}-residual-{residual.lower()}"
 
 
+class TrainingInterrupted(KeyboardInterrupt):
+    """Raised by :func:`train` after an interrupted run was saved (a KeyboardInterrupt, so it still stops
+    scripts and notebooks).
+
+    Attributes:
+        run: the run folder (pass it to ``resume=``).
+        timesteps: the steps the saved checkpoint holds.
+        total: the steps the run was to reach.
+    """
+
+    def __init__(self, run: Path, timesteps: int, total: int):
+        self.run, self.timesteps, self.total = Path(run), int(timesteps), int(total)
+        super().__init__(f"interrupted at {self.timesteps} of {self.total} steps; final/, checkpoint/ and run.json "
+                         f"are saved in {self.run}; resume with: uwmanip train --resume {shlex.quote(str(self.run))}")
+
+    def __str__(self) -> str:
+        return self.args[0]
+
+
+# ---- argument checks ----------------------------------------------------------------------------------------
+def _int(name: str, value: Any, minimum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    if value < minimum:
+        raise ValueError(f"{name} must be >= {minimum}, got {value}")
+    return int(value)
+
+
+def _check_runs_dir(runs_dir: str | Path) -> Path:
+    """runs_dir, if it (or the first existing folder above it) is a folder a run can be created in."""
+    path = Path(runs_dir)
+    probe = path
+    while not probe.exists() and probe != probe.parent:
+        probe = probe.parent
+    if not probe.is_dir():
+        raise ValueError(f"runs_dir {str(runs_dir)!r}: {probe} is not a folder")
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise ValueError(f"runs_dir {str(runs_dir)!r}: cannot create folders in {probe}")
+    return path
+
+
+def _granularity(algo: str, cfg: TrainConfig) -> int:
+    """Steps between the points where SB3 can stop (and where the policy can change)."""
+    if algo == "ppo":
+        return cfg.n_envs * cfg.n_steps
+    return cfg.n_envs * cfg.train_freq
+
+
+def _round_timesteps(algo: str, cfg: TrainConfig, requested: int, start: int,
+                     adapt: bool) -> tuple[TrainConfig, int, str | None]:
+    """(config, the step count the run ends at, a note when that differs from the request or n_steps changed)."""
+    if algo == "ppo":
+        rollout = cfg.n_envs * cfg.n_steps
+        why = f"PPO collects whole rollouts of n_envs x n_steps = {cfg.n_envs} x {cfg.n_steps} = {rollout} steps"
+        if adapt and start == 0 and requested < rollout:
+            n_steps = max(math.ceil(requested / cfg.n_envs), 2 if cfg.n_envs == 1 else 1)
+            total = cfg.n_envs * n_steps
+            # the largest divisor of the rollout up to batch_size: no truncated mini-batch
+            batch = next(d for d in range(min(cfg.batch_size, total), 0, -1) if total % d == 0)
+            batch = batch if batch > 1 else min(cfg.batch_size, total)      # PPO needs mini-batches of >= 2
+            note = (f"{why}, more than the {requested} requested: n_steps reduced to {n_steps}"
+                    + (f" and batch_size to {batch}" if batch != cfg.batch_size else "")
+                    + (f"; the run ends at {total} steps (+{total - requested})" if total != requested else ""))
+            return dataclasses.replace(cfg, n_steps=n_steps, batch_size=batch), total, note
+    else:
+        why = (f"{algo.upper()} steps all n_envs x train_freq = {cfg.n_envs} x {cfg.train_freq} = "
+               f"{_granularity(algo, cfg)} steps between updates")
+    step = _granularity(algo, cfg)
+    total = start + math.ceil((requested - start) / step) * step
+    note = None if total == requested else f"rounding the {requested} requested steps up to {total} " \
+                                           f"(+{total - requested}): {why}"
+    return cfg, total, note
+
+
+def _default_eval_every(total: int, granularity: int) -> int:
+    """About EVALUATIONS_PER_RUN evaluations, at boundaries where the policy can have changed."""
+    return granularity * max(1, math.ceil(total // granularity / EVALUATIONS_PER_RUN))
+
+
+def _alive(pid: Any, host: Any) -> bool:
+    """Whether the process that wrote a 'running' run.json may still be running."""
+    if host != socket.gethostname():
+        return True                                 # another machine: cannot tell, assume it runs
+    if not isinstance(pid, int) or pid == os.getpid():
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+@dataclass
+class RunPlan:
+    """A run, resolved and checked by :func:`plan_run`; making one creates nothing.
+
+    Attributes:
+        requested: the steps asked for; total: the step count the run ends at; note: why they differ (or why
+            n_steps was reduced), else None.
+        resume: the run folder being resumed (then previous is its run.json), else None.
+    """
+
+    algo: str
+    env_id: str
+    seed: int
+    name: str
+    cfg: TrainConfig
+    residual: tuple[str, float] | None
+    requested: int
+    total: int
+    note: str | None
+    eval_every: int
+    eval_every_default: bool
+    eval_seeds: list[int]
+    env_kwargs: dict[str, Any]
+    tensorboard: bool
+    runs_dir: Path
+    resume: Path | None = None
+    previous: dict[str, Any] | None = None
+    start: int = 0
+
+
+def plan_run(algo: str | None = None, env_id: str | None = None, timesteps: int | None = None,
+             seed: int | None = None, residual: str | None = None, hyperparams: str | Path | None = None,
+             runs_dir: str | Path = "runs", tensorboard: bool = False, eval_every: int | None = None,
+             eval_seeds=None, env_kwargs: dict[str, Any] | None = None,
+             resume: str | Path | None = None) -> RunPlan:
+    """Check the arguments of :func:`train` (same meaning) and resolve the run, without creating anything.
+
+    Raises:
+        ValueError: what is wrong, with the argument's name and value.
+    """
+    if timesteps is not None:
+        timesteps = _int("timesteps", timesteps, 1)
+    if eval_every is not None:
+        eval_every = _int("eval_every", eval_every, 1)
+    if eval_seeds is not None:
+        eval_seeds = [_int("eval_seeds[]", s, 0) for s in eval_seeds]
+        if not eval_seeds:
+            raise ValueError("eval_seeds must not be empty")
+    if env_kwargs is not None:
+        if not isinstance(env_kwargs, dict):
+            raise ValueError(f"env_kwargs must be a dict, got {type(env_kwargs).__name__}")
+        try:                                     # run.json records them, and resume rebuilds the env from them
+            json.dumps(env_kwargs, allow_nan=False)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"env_kwargs must be JSON values (numbers, strings, lists, dicts), got "
+                             f"{env_kwargs!r}: {exc}") from None
+    if resume is not None:
+        return _plan_resume(Path(resume), algo, env_id, timesteps, seed, residual, hyperparams, tensorboard,
+                            eval_every, eval_seeds, env_kwargs)
+
+    if algo not in ALGORITHMS:
+        raise ValueError(f"algo must be one of {sorted(ALGORITHMS)}, got {algo!r}")
+    if env_id not in ENV_IDS:
+        raise ValueError(f"env_id must be one of {list(ENV_IDS)}, got {env_id!r}")
+    seed = 0 if seed is None else _int("seed", seed, 0)
+    if residual is not None and residual not in CONTROLLERS:
+        raise ValueError(f"residual must be one of {list(CONTROLLERS)}, got {residual!r}")
+    runs = _check_runs_dir(runs_dir)
+    default_file = HYPERPARAMS_DIR / f"{algo}{'_residual' if residual else ''}.yml"
+    cfg = load_config(algo, env_id, hyperparams or default_file)
+    requested = timesteps if timesteps is not None else _int("n_timesteps", cfg.n_timesteps, 1)
+    spec = cfg.residual()
+    if residual is not None:
+        res = (residual, float((spec or {}).get("scale", 0.2)))
+    elif spec is not None:
+        res = (spec.get("controller", "TSMC+DOB"), float(spec.get("scale", 0.2)))
+    else:
+        res = None
+    cfg, total, note = _round_timesteps(algo, cfg, requested, 0, adapt=True)
+    every = eval_every or _default_eval_every(total, _granularity(algo, cfg))
+    return RunPlan(algo, env_id, seed, algo_name(algo, res[0] if res else None), cfg, res, requested, total, note,
+                   every, eval_every is None, list(eval_seeds or VALIDATION_SEEDS), dict(env_kwargs or {}),
+                   bool(tensorboard), runs)
+
+
+def _plan_resume(run: Path, algo, env_id, timesteps, seed, residual, hyperparams, tensorboard, eval_every,
+                 eval_seeds, env_kwargs) -> RunPlan:
+    meta_file = run / RUN_FILE
+    if not meta_file.is_file():
+        raise ValueError(f"resume {str(run)!r}: not a run folder (no {RUN_FILE})")
+    try:
+        prev = json.loads(meta_file.read_text())
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"resume {str(run)!r}: cannot read {meta_file}: {exc}") from None
+    status = prev.get("status")
+    if not (run / CHECKPOINT / "model.zip").is_file() or "checkpoint_timesteps" not in prev:
+        raise ValueError(f"resume {str(run)!r}: the run (status {status!r}) has no {CHECKPOINT}/ to continue from; "
+                         "it was made by an older version, or its process was killed before it saved one")
+    last = (prev.get("segments") or [{}])[-1]
+    if status == "running" and _alive(last.get("pid"), last.get("host")):
+        raise ValueError(f"resume {str(run)!r}: run.json says it is still running (pid {last.get('pid')} on "
+                         f"{last.get('host')}); resume it when that process has ended")
+    prev_res = prev.get("residual")
+    given = {"algo": (algo, prev["algo"]), "env_id": (env_id, prev["env_id"]), "seed": (seed, prev["seed"]),
+             "residual": (residual, prev_res[0] if prev_res else None),
+             "env_kwargs": (env_kwargs, prev.get("env_kwargs", {})),
+             "eval_seeds": (eval_seeds, prev.get("validation_seeds"))}
+    for key, (value, stored) in given.items():
+        if value is not None and value != stored:
+            raise ValueError(f"{key}={value!r} does not match the run being resumed ({stored!r}); leave it out: "
+                             "a resumed run keeps its settings")
+    if hyperparams is not None:
+        raise ValueError(f"hyperparams={str(hyperparams)!r}: a resumed run keeps its own config.yml")
+    algo = prev["algo"]
+    cfg = load_config(algo, prev["env_id"], run / "config.yml")
+    start = int(prev["checkpoint_timesteps"])
+    requested = timesteps if timesteps is not None else int(prev["timesteps_requested"])
+    if requested <= start and not (status != "completed" and requested == start):
+        raise ValueError(f"resume {str(run)!r}: the run already has {start} steps (status {status!r}); "
+                         f"pass timesteps above {start} to train it further")
+    cfg, total, note = _round_timesteps(algo, cfg, requested, start, adapt=False)
+    if eval_every is not None:
+        every, default = eval_every, False
+    elif timesteps is not None and prev.get("eval_every_default", False):
+        every, default = _default_eval_every(total, _granularity(algo, cfg)), True
+    else:
+        every, default = int(prev["eval_every"]), bool(prev.get("eval_every_default", False))
+    res = tuple(prev_res) if prev_res else None
+    return RunPlan(algo, prev["env_id"], int(prev["seed"]), prev["name"], cfg, res, requested, total, note, every,
+                   default, list(prev["validation_seeds"]), dict(prev.get("env_kwargs", {})),
+                   bool(prev.get("tensorboard", False) or tensorboard), run.parent, run, prev, start)
+
+
+# ---- run folders --------------------------------------------------------------------------------------------
+def make_run_dir(runs_dir: str | Path, env_id: str, name: str, seed: int) -> Path:
+    """Create and return a new run folder ``<env>__<name>__<seed>__<unix time in ms>[-k]`` (never an existing one).
+
+    ``mkdir`` without ``exist_ok`` is atomic: of two processes or threads that pick the same name, one gets
+    FileExistsError and takes the next suffix.
+    """
+    runs_dir = Path(runs_dir)
+    runs_dir.mkdir(parents=True, exist_ok=True)
+    stem = f"{env_id}__{name}__{seed}__{time.time_ns() // 1_000_000}"
+    for k in range(100_000):
+        run = runs_dir / (stem if k == 0 else f"{stem}-{k}")
+        try:
+            run.mkdir()
+        except FileExistsError:
+            continue
+        return run
+    raise FileExistsError(f"no free run folder name {stem}-k in {runs_dir}")
+
+
+def _swap_dir(new: Path, dst: Path) -> None:
+    """Move the complete folder ``new`` to ``dst``; an old ``dst`` (a folder of this run) goes only afterwards."""
+    old = None
+    if dst.exists():
+        old = dst.with_name(f".{dst.name}.old-{uuid.uuid4().hex[:8]}")
+        os.rename(dst, old)
+    os.rename(new, dst)
+    if old is not None:
+        shutil.rmtree(old)
+
+
+def _save_policy_dir(policy: AgentPolicy, folder: Path, algo: str, extra: dict[str, Any]) -> None:
+    """policy.save into a temporary folder, then swapped in: an interrupted save leaves the previous one."""
+    tmp = Path(tempfile.mkdtemp(dir=folder.parent, prefix=f".{folder.name}.tmp-"))
+    try:
+        policy.save(tmp, algo, extra)
+        _swap_dir(tmp, folder)
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp)
+
+
+def _save_checkpoint(model, run: Path) -> None:
+    """The full SB3 model (optimiser state included), the VecNormalize statistics and the replay buffer."""
+    tmp = Path(tempfile.mkdtemp(dir=run, prefix=f".{CHECKPOINT}.tmp-"))
+    try:
+        model.save(tmp / "model.zip")
+        norm = model.get_vec_normalize_env()
+        if norm is not None:
+            norm.save(str(tmp / "vecnormalize.pkl"))
+        if getattr(model, "replay_buffer", None) is not None:
+            model.save_replay_buffer(tmp / "replay_buffer.pkl")
+        _swap_dir(tmp, run / CHECKPOINT)
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp)
+
+
+def _write_meta(run: Path, meta: dict[str, Any]) -> None:
+    atomic_write_text(run / RUN_FILE, json.dumps(meta, indent=1, default=float))
+
+
+def _finite_or_none(x: float) -> float | None:
+    return x if math.isfinite(x) else None
+
+
+# ---- callbacks ----------------------------------------------------------------------------------------------
+class _StopOnSigint:
+    """While training: the first Ctrl-C (SIGINT) asks the run to stop at the next env step, in a state it can
+    save; a second one raises KeyboardInterrupt at once. Only the main thread receives signals; elsewhere (and
+    under a non-default SIGINT handler) a KeyboardInterrupt is caught instead."""
+
+    def __init__(self):
+        self.requested = False
+        self._previous = None
+
+    def _handler(self, signum, frame) -> None:
+        if self.requested:
+            raise KeyboardInterrupt
+        self.requested = True
+        print("\nuwmanip train: stopping at the next step to save the run (Ctrl-C again to abort at once)",
+              file=sys.stderr, flush=True)
+
+    def __enter__(self) -> "_StopOnSigint":
+        if threading.current_thread() is threading.main_thread() and \
+                signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+            self._previous = signal.signal(signal.SIGINT, self._handler)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)
+            self._previous = None
+
+
+class _Guard(BaseCallback):
+    """Stops learn() when a stop was requested; remembers where the current rollout started."""
+
+    def __init__(self, stop: _StopOnSigint):
+        super().__init__()
+        self.stop = stop
+        self.rollout_start = 0
+
+    def _on_training_start(self) -> None:
+        self.rollout_start = self.model.num_timesteps
+
+    def _on_rollout_start(self) -> None:
+        self.rollout_start = self.model.num_timesteps
+
+    def _on_step(self) -> bool:
+        return not self.stop.requested
+
+
 class _Progress(BaseCallback):
     """A tqdm progress bar over the training steps."""
 
-    def __init__(self, total: int, enabled: bool):
+    def __init__(self, total: int, initial: int, enabled: bool):
         super().__init__()
-        self.total = total
-        self.enabled = enabled
+        self.total, self.initial, self.enabled = total, initial, enabled
         self.bar = None
 
     def _on_training_start(self) -> None:
         from tqdm import tqdm
 
-        self.bar = tqdm(total=self.total, unit="step", desc="training", disable=not self.enabled)
+        self.bar = tqdm(total=self.total, initial=self.initial, unit="step", desc="training",
+                        disable=not self.enabled)
 
     def _on_step(self) -> bool:
         self.bar.update(self.training_env.num_envs)
@@ -67,17 +454,21 @@ class _Progress(BaseCallback):
 
 
 class _EvalOnSeeds(BaseCallback):
-    """Every ``every`` steps: evaluate the current policy on fixed seeds; keep the best by mean return."""
+    """At the first rollout boundary (after the update) past every ``every`` steps: evaluate the current policy
+    on fixed seeds and keep the best by mean return in ``best/``."""
 
     def __init__(self, env_id: str, env_kwargs: dict, seeds, every: int, folder: Path, algo: str,
-                 residual: tuple[str, float] | None, design, features: bool):
+                 residual: tuple[str, float] | None, design, features: bool, stop: _StopOnSigint,
+                 history: list[dict[str, float]] | None = None, best: float = -math.inf, start: int = 0,
+                 on_evaluation=None):
         super().__init__()
+        self.on_evaluation = on_evaluation
         self.env_id, self.env_kwargs, self.seeds, self.every = env_id, env_kwargs, list(seeds), every
         self.folder, self.algo, self.residual, self.design = folder, algo, residual, design
-        self.features = features
-        self.history: list[dict[str, float]] = []
-        self.best = -math.inf
-        self._next = every
+        self.features, self.stop = features, stop
+        self.history: list[dict[str, float]] = list(history or [])
+        self.best = best
+        self._next = (start // every + 1) * every
 
     def policy(self) -> AgentPolicy:
         norm = self.model.get_vec_normalize_env()
@@ -87,110 +478,304 @@ class _EvalOnSeeds(BaseCallback):
         return AgentPolicy(self.model, rms, clip, eps, self.residual, self.design, self.features)
 
     def evaluate_now(self) -> dict[str, float]:
-        ev = evaluate({"agent": self.policy()}, self.env_id, self.seeds, env_kwargs=self.env_kwargs,
-                      keep_traces=False, progress=False)
-        row = ev.summary(["return", "joint_rmse", "task_rmse"])[0]
-        result = {"timesteps": int(self.num_timesteps), "return": row["return"], "joint_rmse": row["joint_rmse"],
-                  "task_rmse": row["task_rmse"]}
-        self.history.append(result)
-        for k in ("return", "joint_rmse", "task_rmse"):
-            self.logger.record(f"eval/{k}", result[k])
-        if result["return"] > self.best:
-            self.best = result["return"]
-            self.policy().save(self.folder / "best", self.algo, {"timesteps": result["timesteps"]})
+        """Save the current policy, evaluate the saved copy (exactly what best/ would hold), keep it if best."""
+        n = int(self.model.num_timesteps)
+        tmp = Path(tempfile.mkdtemp(dir=self.folder, prefix=".eval-"))
+        try:
+            self.policy().save(tmp, self.algo, {"timesteps": n})
+            ev = evaluate({"agent": AgentPolicy.load(tmp, design=self.design)}, self.env_id, self.seeds,
+                          env_kwargs=self.env_kwargs, keep_traces=False, progress=False)
+            row = ev.summary(["return", "joint_rmse", "task_rmse"])[0]
+            result = {"timesteps": n, "return": row["return"], "joint_rmse": row["joint_rmse"],
+                      "task_rmse": row["task_rmse"]}
+            self.history.append(result)
+            if self.on_evaluation is not None:
+                self.on_evaluation(dict(result))
+            logger = getattr(self.model, "_logger", None)        # none when learn() did not run
+            if logger is not None:
+                for k in ("return", "joint_rmse", "task_rmse"):
+                    logger.record(f"eval/{k}", result[k])
+            if result["return"] > self.best:
+                self.best = result["return"]
+                meta = json.loads((tmp / "policy.json").read_text())
+                (tmp / "policy.json").write_text(json.dumps({**meta, "return": result["return"]}, indent=1))
+                _swap_dir(tmp, self.folder / "best")
+        finally:
+            if tmp.exists():
+                shutil.rmtree(tmp)
         return result
 
-    def _on_step(self) -> bool:
-        if self.num_timesteps >= self._next:
-            self._next += self.every
+    def _on_rollout_start(self) -> None:
+        n = self.model.num_timesteps
+        if n >= self._next and not self.stop.requested:
+            self._next = (n // self.every + 1) * self.every
             self.evaluate_now()
+
+    def _on_step(self) -> bool:
         return True
 
 
-def train(algo: str, env_id: str, timesteps: int | None = None, seed: int = 0, residual: str | None = None,
-          hyperparams: str | Path | None = None, runs_dir: str | Path = "runs", tensorboard: bool = False,
-          eval_every: int | None = None, eval_seeds=VALIDATION_SEEDS, progress: bool = True,
-          env_kwargs: dict[str, Any] | None = None, command: str | None = None) -> Path:
-    """Train one agent; returns the run folder (see the module docstring).
+# ---- training -----------------------------------------------------------------------------------------------
+def _train_seed(seed: int, segment: int) -> int:
+    return TRAIN_SEED_BASE + 1000 * seed + 100 * segment
+
+
+def _build_env(plan: RunPlan):
+    """(the SB3 VecEnv stack, the raw batched env whose design data the residual controller and features use)."""
+    cfg = plan.cfg
+    sb3_env = make_sb3_vec_env(plan.env_id, cfg.n_envs, **plan.env_kwargs)
+    design = sb3_env.venv
+    res = plan.residual
+    venv = sb3_env if res is None else ResidualVecEnv(sb3_env, design, res[0], res[1])
+    if cfg.error_features():
+        venv = ErrorFeatures(venv, design.obs_layout)
+    venv = VecMonitor(venv)
+    if plan.resume is not None:
+        stats = plan.resume / CHECKPOINT / "vecnormalize.pkl"
+        if stats.exists():
+            venv = VecNormalize.load(str(stats), venv)
+        elif cfg.normalize_kwargs() is not None:
+            raise ValueError(f"{plan.resume}: {CHECKPOINT}/ lacks vecnormalize.pkl, which the config needs")
+    elif cfg.normalize_kwargs() is not None:
+        venv = VecNormalize(venv, gamma=getattr(cfg, "gamma", 0.99), **cfg.normalize_kwargs())
+    return venv, design
+
+
+def _build_model(plan: RunPlan, venv, segment: int):
+    cfg, algo = plan.cfg, plan.algo
+    if plan.resume is None:
+        kwargs = cfg.algo_kwargs()
+        if algo == "td3" and cfg.noise_type == "normal":
+            kwargs["action_noise"] = NormalActionNoise(np.zeros(3), cfg.noise_std * np.ones(3))
+        model = ALGORITHMS[algo](cfg.policy, venv, seed=plan.seed, device="cpu", verbose=0,
+                                 policy_kwargs=cfg.parsed_policy_kwargs(), **kwargs)
+    else:
+        ck = plan.resume / CHECKPOINT
+        model = ALGORITHMS[algo].load(ck / "model.zip", env=venv, device="cpu")
+        if hasattr(model, "replay_buffer"):
+            if not (ck / "replay_buffer.pkl").exists():
+                raise ValueError(f"{plan.resume}: {CHECKPOINT}/ lacks the replay buffer of this {algo.upper()} run")
+            model.load_replay_buffer(ck / "replay_buffer.pkl")
+        model.set_random_seed(plan.seed + 1000 * segment)    # new draws, not the first segment's again
+    # SB3 seeds the envs with the algorithm's seed (0, 1, ...: the compare seeds); the training episodes have
+    # seeds of their own.
+    venv.seed(_train_seed(plan.seed, segment))
+    return model
+
+
+def train(algo: str | None = None, env_id: str | None = None, timesteps: int | None = None,
+          seed: int | None = None, residual: str | None = None, hyperparams: str | Path | None = None,
+          runs_dir: str | Path = "runs", tensorboard: bool = False, eval_every: int | None = None,
+          eval_seeds=None, progress: bool = True, env_kwargs: dict[str, Any] | None = None,
+          command: str | None = None, resume: str | Path | None = None, callback=None,
+          on_evaluation: Callable[[dict[str, float]], None] | None = None) -> Path:
+    """Train one agent, or continue an interrupted run; returns the run folder (see the module docstring).
 
     Args:
         algo: "sac", "td3" or "ppo".
         env_id: a registered uwmanip id.
-        timesteps: overrides the config's n_timesteps.
-        seed: seeds the algorithm, the networks and the training episodes.
+        timesteps: overrides the config's n_timesteps (with resume: the run's total).
+        seed: seeds the algorithm, the networks and the training episodes (default 0).
         residual: a controller name (e.g. "TSMC+DOB") to train a residual agent on top of; the hyperparameters
             then come from ``<algo>_residual.yml`` unless ``hyperparams`` is given.
         hyperparams: a YAML file in rl-zoo3's layout (default ``agents/hyperparams/<algo>[_residual].yml``).
         runs_dir: where the run folder goes.
         tensorboard: write TensorBoard logs into the run folder.
-        eval_every: evaluate every this many steps (default: 10 times per run).
-        eval_seeds: the validation seeds.
-        env_kwargs: extra keyword arguments of the env (training and evaluation alike).
-    """
-    if algo not in ALGORITHMS:
-        raise ValueError(f"algo must be one of {sorted(ALGORITHMS)}, got {algo!r}")
-    if residual is not None and residual not in CONTROLLERS:
-        raise ValueError(f"residual must be one of {list(CONTROLLERS)}, got {residual!r}")
-    default_file = HYPERPARAMS_DIR / f"{algo}{'_residual' if residual else ''}.yml"
-    cfg = load_config(algo, env_id, hyperparams or default_file)
-    total = int(timesteps if timesteps is not None else cfg.n_timesteps)
-    if total < 1:
-        raise ValueError(f"timesteps must be >= 1, got {total}")
-    spec = cfg.residual()
-    if residual is not None:
-        res = (residual, float((spec or {}).get("scale", 0.2)))
-    elif spec is not None:
-        res = (spec.get("controller", "TSMC+DOB"), float(spec.get("scale", 0.2)))
-    else:
-        res = None
-    name = algo_name(algo, res[0] if res else None)
-    run = Path(runs_dir) / f"{env_id}__{name}__{seed}__{int(time.time())}"
-    run.mkdir(parents=True, exist_ok=False)
-    env_kwargs = dict(env_kwargs or {})
+        eval_every: evaluate every this many steps (default: 10 times per run, see the module docstring).
+        eval_seeds: the validation seeds (default VALIDATION_SEEDS).
+        progress: show a progress bar.
+        env_kwargs: extra keyword arguments of the env (training and evaluation alike; JSON values).
+        command: the command recorded in run.json (default: sys.argv).
+        resume: a run folder to continue (its settings are kept: algo, env_id, seed, residual, hyperparams,
+            env_kwargs and eval_seeds may be left out, and must match if given).
+        callback: extra SB3 callbacks (a BaseCallback or a list of them).
+        on_evaluation: called with each validation result ({timesteps, return, joint_rmse, task_rmse}).
 
-    sb3_env = make_sb3_vec_env(env_id, cfg.n_envs, seed=TRAIN_SEED_BASE + 1000 * seed, **env_kwargs)
-    design = sb3_env.venv
-    venv = sb3_env if res is None else ResidualVecEnv(sb3_env, design, res[0], res[1])
-    if cfg.error_features():
-        venv = ErrorFeatures(venv, design.obs_layout)
-    venv = VecMonitor(venv)
-    norm_kwargs = cfg.normalize_kwargs()
-    if norm_kwargs is not None:
-        venv = VecNormalize(venv, gamma=getattr(cfg, "gamma", 0.99), **norm_kwargs)
-    kwargs = cfg.algo_kwargs()
-    if algo == "td3" and cfg.noise_type == "normal":
-        kwargs["action_noise"] = NormalActionNoise(np.zeros(3), cfg.noise_std * np.ones(3))
-    model = ALGORITHMS[algo](cfg.policy, venv, seed=seed, device="cpu", verbose=0,
-                             policy_kwargs=cfg.parsed_policy_kwargs(),
-                             tensorboard_log=str(run / "tb") if tensorboard else None, **kwargs)
-    every = eval_every or max(cfg.n_envs, total // 10)
-    evaluator = _EvalOnSeeds(env_id, env_kwargs, eval_seeds, every, run, algo, res, design, cfg.error_features())
-    (run / "config.yml").write_text(to_yaml(cfg, env_id))
+    Raises:
+        ValueError: bad arguments (before anything is created).
+        TrainingInterrupted: after Ctrl-C, once the run is saved.
+    """
+    plan = plan_run(algo, env_id, timesteps, seed, residual, hyperparams, runs_dir, tensorboard, eval_every,
+                    eval_seeds, env_kwargs, resume)
+    command = command or " ".join(shlex.quote(a) for a in sys.argv)
+    if plan.note:
+        print(f"uwmanip train: {plan.note}")
+    segment = len(plan.previous.get("segments", [])) if plan.previous else 0
+    venv, design = _build_env(plan)
+    try:
+        model = _build_model(plan, venv, segment)
+        return _learn(plan, model, venv, design, segment, command, callback, progress, on_evaluation)
+    finally:
+        venv.close()
+
+
+def _learn(plan: RunPlan, model, venv, design, segment: int, command: str, callback, progress: bool,
+           on_evaluation) -> Path:
+    algo, cfg = plan.algo, plan.cfg
+    if plan.resume is None:
+        run = make_run_dir(plan.runs_dir, plan.env_id, plan.name, plan.seed)
+        atomic_write_text(run / "config.yml", to_yaml(cfg, plan.env_id))
+        meta = {"status": "running", "env_id": plan.env_id, "algo": algo, "name": plan.name, "seed": plan.seed,
+                "timesteps": 0, "checkpoint_timesteps": None, "residual": list(plan.residual) if plan.residual
+                else None, "wall_time_s": 0.0, "command": command, "hyperparams": asdict(cfg),
+                "env_kwargs": plan.env_kwargs, "validation_seeds": plan.eval_seeds, "tensorboard": plan.tensorboard,
+                "eval_history": [], "best_return": None, "final": None, "segments": []}
+        best = -math.inf
+    else:
+        run, meta = plan.resume, dict(plan.previous)
+        meta["eval_history"] = [h for h in meta.get("eval_history", []) if h["timesteps"] <= plan.start]
+        best_file = run / "best" / "policy.json"            # what best/ really holds (run.json may be older)
+        best = json.loads(best_file.read_text()).get("return") if best_file.exists() else None
+        best = best if best is not None else (meta.get("best_return") if meta.get("best_return") is not None
+                                              else -math.inf)
+    model.tensorboard_log = str(run / "tb") if plan.tensorboard else None
+    start = int(model.num_timesteps)
+    seg = {"command": command, "status": "running", "start_timesteps": start, "end_timesteps": None,
+           "wall_time_s": 0.0, "pid": os.getpid(), "host": socket.gethostname(), "train_env_seed":
+           _train_seed(plan.seed, segment)}
+    meta["segments"] = [*meta.get("segments", []), seg]
+    meta.update(status="running", timesteps_requested=plan.requested, timesteps_planned=plan.total,
+                timesteps_note=plan.note, eval_every=plan.eval_every, eval_every_default=plan.eval_every_default,
+                tensorboard=plan.tensorboard)
+    _write_meta(run, meta)
+
+    stop = _StopOnSigint()
+    guard = _Guard(stop)
+    evaluator = _EvalOnSeeds(plan.env_id, plan.env_kwargs, plan.eval_seeds, plan.eval_every, run, algo,
+                             plan.residual, design, cfg.error_features(), stop, meta["eval_history"], best, start,
+                             on_evaluation)
+    evaluator.model = model                                  # learn() sets it too; the final evaluation needs it
+    extra = [] if callback is None else (list(callback) if isinstance(callback, (list, tuple)) else [callback])
+    interrupted = False
     t0 = time.perf_counter()
-    model.learn(total, callback=[_Progress(total, progress), evaluator], tb_log_name="tb" if tensorboard else "run")
-    wall = time.perf_counter() - t0
-    final = evaluator.evaluate_now() if not evaluator.history or evaluator.history[-1]["timesteps"] != \
-        model.num_timesteps else evaluator.history[-1]
-    evaluator.policy().save(run / "final", algo, {"timesteps": int(model.num_timesteps)})
-    if model.get_vec_normalize_env() is not None:            # the full statistics, to resume training
-        model.get_vec_normalize_env().save(str(run / "vecnormalize.pkl"))
-    meta = {"env_id": env_id, "algo": algo, "name": name, "seed": seed, "timesteps": int(model.num_timesteps),
-            "residual": list(res) if res else None, "wall_time_s": wall,
-            "command": command or " ".join(shlex.quote(a) for a in sys.argv),
-            "hyperparams": asdict(cfg), "env_kwargs": env_kwargs, "validation_seeds": list(eval_seeds),
-            "eval_history": evaluator.history, "best_return": evaluator.best, "final": final}
-    (run / "run.json").write_text(json.dumps(meta, indent=1, default=float))
-    venv.close()
+    with stop:
+        try:
+            if plan.total > start:
+                model.learn(plan.total - start, callback=[_Progress(plan.total, start, progress), guard, evaluator,
+                                                          *extra],
+                            reset_num_timesteps=plan.resume is None, tb_log_name="tb" if plan.tensorboard else "run")
+        except KeyboardInterrupt:
+            interrupted = True
+        except BaseException as exc:
+            seg.update(status="failed", error=f"{type(exc).__name__}: {exc}",
+                       wall_time_s=time.perf_counter() - t0)
+            meta.update(status="failed", wall_time_s=meta.get("wall_time_s", 0.0) + seg["wall_time_s"])
+            _write_meta(run, meta)
+            raise
+        wall = time.perf_counter() - t0
+        interrupted = interrupted or stop.requested
+        discarded = 0
+        if interrupted and isinstance(model, OnPolicyAlgorithm):    # the unfinished rollout was never trained on
+            discarded = int(model.num_timesteps) - guard.rollout_start
+            model.num_timesteps = guard.rollout_start
+        n = int(model.num_timesteps)
+        final = None
+        if not interrupted:
+            final = evaluator.history[-1] if evaluator.history and evaluator.history[-1]["timesteps"] == n \
+                else evaluator.evaluate_now()
+        _save_policy_dir(evaluator.policy(), run / "final", algo, {"timesteps": n})
+        _save_checkpoint(model, run)
+        status = "interrupted" if interrupted else "completed"
+        seg.update(status=status, end_timesteps=n, wall_time_s=wall, discarded_timesteps=discarded)
+        meta.update(status=status, timesteps=n, checkpoint_timesteps=n,
+                    wall_time_s=sum(s.get("wall_time_s", 0.0) for s in meta["segments"]),
+                    eval_history=evaluator.history, best_return=_finite_or_none(evaluator.best), final=final)
+        _write_meta(run, meta)
+    if interrupted:
+        raise TrainingInterrupted(run, n, plan.total)
     return run
 
 
-def copy_policy(src: Path, dst: Path, meta: dict) -> None:
-    """Copy a policy folder and add the run's metadata (used to ship agents)."""
-    import shutil
+# ---- shipping -----------------------------------------------------------------------------------------------
+def _pretrained_dir() -> Path:
+    from agents import pretrained
 
-    if dst.exists():
-        shutil.rmtree(dst)
-    shutil.copytree(src, dst)
-    policy_meta = json.loads((dst / "policy.json").read_text())
-    policy_meta.update(meta)
-    (dst / "policy.json").write_text(json.dumps(policy_meta, indent=1, default=float))
+    return Path(pretrained.PRETRAINED_DIR)
+
+
+def _is_export_folder(folder: Path) -> bool:
+    """A folder that export wrote: nothing but EXPORT_FILES, with a policy.json of an agent."""
+    if folder.is_symlink() or not folder.is_dir():
+        return False
+    names = {p.name for p in folder.iterdir()}
+    if not names <= set(EXPORT_FILES) or "policy.json" not in names or "model.zip" not in names:
+        return False
+    try:
+        meta = json.loads((folder / "policy.json").read_text())
+    except (OSError, ValueError):
+        return False
+    return isinstance(meta, dict) and "algo" in meta and "env_id" in meta
+
+
+def check_export(name: Any, overwrite: bool = False, key: tuple[str, str] | None = None,
+                 root: str | Path | None = None) -> Path:
+    """The folder ``--export NAME`` writes, if export may write it; raises ValueError otherwise.
+
+    Export writes only ``agents/pretrained/NAME`` with NAME of lower-case letters, digits and "_" (no path).
+    An existing NAME is replaced only with ``overwrite`` and only if export wrote it (it holds nothing but
+    model.zip, obs_rms.npz and policy.json); then only those files are replaced.
+
+    Args:
+        name: the folder name.
+        overwrite: allow replacing an earlier export of that name.
+        key: the agent's (env_id, name); an agent of the same key in another folder would shadow it.
+        root: the folder of the shipped agents (default agents.pretrained.PRETRAINED_DIR).
+    """
+    root = Path(root) if root is not None else _pretrained_dir()
+    if not isinstance(name, str) or not EXPORT_NAME.fullmatch(name):
+        raise ValueError(f"--export {name!r}: export writes only into {root}, under a name of lower-case letters, "
+                         "digits and '_' (starting with a letter or digit; no path, no '..')")
+    if not root.is_dir() or not os.access(root, os.W_OK | os.X_OK):
+        raise ValueError(f"--export {name!r}: {root} is not a writable folder")
+    dst = root / name
+    if os.path.lexists(dst):
+        if not _is_export_folder(dst):
+            raise ValueError(f"--export {name!r}: {dst} exists and is not an agent folder export wrote (it must "
+                             f"hold only {', '.join(EXPORT_FILES)}); refusing to touch it")
+        if not overwrite:
+            raise ValueError(f"--export {name!r}: {dst} already holds an exported agent; pass --overwrite to "
+                             f"replace its {', '.join(EXPORT_FILES)}")
+    if key is not None:
+        for other in sorted(root.glob("*/policy.json")):
+            if other.parent.name != name and not other.parent.name.startswith("."):
+                try:
+                    meta = json.loads(other.read_text())
+                except (OSError, ValueError):
+                    continue
+                if (meta.get("env_id"), meta.get("name")) == tuple(key):
+                    raise ValueError(f"--export {name!r}: {other.parent} already ships the agent {tuple(key)}; "
+                                     f"export to --export {other.parent.name} --overwrite to replace it")
+    return dst
+
+
+def export_policy(src: str | Path, name: str, meta: dict[str, Any], overwrite: bool = False,
+                  key: tuple[str, str] | None = None, root: str | Path | None = None) -> Path:
+    """Copy the policy folder ``src`` to ``agents/pretrained/NAME`` with the run's metadata added to policy.json.
+
+    The checks are :func:`check_export`'s. The new folder is assembled next to the target and moved in whole
+    (or, over an earlier export, file by file with os.replace); nothing that export did not write is deleted.
+    """
+    dst = check_export(name, overwrite, key, root)
+    src = Path(src)
+    if not (src / "policy.json").is_file() or not (src / "model.zip").is_file():
+        raise ValueError(f"{src} is not a policy folder (no policy.json and model.zip)")
+    tmp = Path(tempfile.mkdtemp(dir=dst.parent, prefix=f".{name}.export-"))
+    try:
+        for f in EXPORT_FILES:
+            if (src / f).exists():
+                shutil.copy2(src / f, tmp / f)
+        policy_meta = json.loads((tmp / "policy.json").read_text())
+        policy_meta.update(meta)
+        (tmp / "policy.json").write_text(json.dumps(policy_meta, indent=1, default=float))
+        if not os.path.lexists(dst):
+            os.rename(tmp, dst)
+        else:
+            for f in EXPORT_FILES:
+                if (tmp / f).exists():
+                    os.replace(tmp / f, dst / f)
+                elif (dst / f).exists():               # e.g. obs_rms.npz of an earlier, normalised export
+                    (dst / f).unlink()
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp)
+    return dst

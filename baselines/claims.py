@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+from baselines import ALL_CONTROLLERS
 from uwmanip_gym.evaluation import Evaluation
 
 __all__ = ["paper_claims"]
 
-CONTROLLER_NAMES = ("PID", "SMC", "TSMC+DOB", "TSMC+DOB+eq")
+CONTROLLER_NAMES = tuple(ALL_CONTROLLERS)     # every other policy is an RL agent (its claims: beats PID, SMC)
 
 
 def paper_claims(ev: Evaluation) -> list[dict]:

@@ -4,18 +4,35 @@ over single and batched observations, and per-episode state reset on ``episode_s
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Any, ClassVar
 
 import numpy as np
 
 from uwmanip_gym import ArmModel, ObsLayout
 
-__all__ = ["Controller", "sig", "validate_gains"]
+__all__ = ["Controller", "require_finite", "sig", "validate_gains"]
 
 
 def sig(x: np.ndarray, beta: float) -> np.ndarray:
     """Signed power sig(x)^beta = |x|^beta sign(x) (finite at 0 for beta > 0)."""
     return np.sign(x) * np.abs(x) ** beta
+
+
+def require_finite(parts: dict[str, np.ndarray]) -> None:
+    """Raise ValueError if an unpacked observation (fields of shape (3,) or (N, 3)) holds NaN or inf.
+
+    Every policy refuses such an observation alike, rather than acting on it (a NaN torque, or a saturated one
+    from an infinite error); the message names the fields and rows."""
+    if math.isfinite(sum(float(v.sum()) for v in parts.values())):
+        return                      # the fast path: a finite sum has no NaN or inf in it (both propagate)
+    bad = {name: np.nonzero(~np.isfinite(np.atleast_2d(v)).all(axis=-1))[0] for name, v in parts.items()}
+    bad = {name: rows for name, rows in bad.items() if rows.size}
+    if bad:
+        name, rows = next(iter(bad.items()))
+        raise ValueError(f"observation must be finite; NaN or inf in field(s) {sorted(bad)} (rows "
+                         f"{sorted({int(r) for rs in bad.values() for r in rs})}), e.g. {name} = "
+                         f"{np.atleast_2d(parts[name])[rows[0]].tolist()}")
 
 
 def _per_joint(name: str, value) -> np.ndarray:
@@ -40,6 +57,7 @@ class Controller:
         gains: the controller's gains dataclass (default: the frozen tuned gains).
     """
 
+    batched: ClassVar[bool] = True        # predict takes (N, obs) batches with per-row state (for evaluation)
     gains_type: ClassVar[type]
     default_gains: ClassVar[Any]
     name: ClassVar[str]
@@ -94,6 +112,7 @@ class Controller:
         single = obs.ndim == 1
         parts = self.layout.unpack(obs)          # raises ValueError on a wrong shape
         parts = {k: np.atleast_2d(v) for k, v in parts.items()}
+        require_finite(parts)
         n = parts["q"].shape[0]
         if n != self._n:
             self.reset(n)

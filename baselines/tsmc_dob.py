@@ -16,7 +16,7 @@ import numpy as np
 
 from baselines.controller import Controller, sig, validate_gains
 
-__all__ = ["TSMCDOB", "TSMCDOBEq", "TSMCDOBGains"]
+__all__ = ["DisturbanceObserver", "TSMCDOB", "TSMCDOBEq", "TSMCDOBGains"]
 
 
 @dataclass(frozen=True)
@@ -55,41 +55,56 @@ class TSMCDOBGains:
 TSMCDOB_GAINS = TSMCDOBGains(gamma=(6.229, 6.229, 6.229))
 
 
-class TSMCDOB(Controller):
-    """TSMC (14)-(15) with the disturbance observer (11)-(13), on the nominal model only."""
+class DisturbanceObserver:
+    """The acceleration-free disturbance observer (11)-(13) with L = alpha M(q)^-1, one state per row of a batch.
 
-    gains_type = TSMCDOBGains
-    default_gains = TSMCDOB_GAINS
-    name = "TSMC+DOB"
+    It estimates the lumped disturbance d = M qdd + n - tau from q, qd and the applied torque alone:
+    d_hat = z + alpha qd, zdot = -L z + L (n - tau - alpha qd). Each control period :meth:`update` takes one
+    backward-Euler step of z (stable for every alpha), using the torque applied in the last period
+    (:meth:`applied`); a row that starts an episode (:meth:`reset_rows`) starts from d_hat = 0. TSMC+DOB, CTC+DOB
+    and NMPC+DOB share it, so their estimates are the same function of the same measurements.
 
-    def _reset_rows(self, rows: np.ndarray) -> None:
-        if getattr(self, "_z", None) is None or self._z.shape[0] != self._n:
-            self._z = np.zeros((self._n, 3))
-            self._tau_prev = np.zeros((self._n, 3))
-            self._fresh = np.ones(self._n, dtype=bool)
-            self._d_hat = np.zeros((self._n, 3))
+    Args:
+        alpha: observer parameter of xi(qd) = alpha qd [kg m^2/s] (>= 0; 0 switches the observer off: d_hat = 0).
+        dt: control period [s].
+    """
+
+    def __init__(self, alpha: float, dt: float):
+        if not (np.isfinite(alpha) and alpha >= 0):
+            raise ValueError(f"observer alpha must be finite and >= 0, got {alpha!r}")
+        if not (np.isfinite(dt) and dt > 0):
+            raise ValueError(f"observer dt must be finite and > 0, got {dt!r}")
+        self.alpha = float(alpha)
+        self.dt = float(dt)
+        self._n = -1
+
+    def reset_rows(self, n: int, rows: np.ndarray) -> None:
+        """Size the state for a batch of n rows (clearing all on a new size) and restart the given rows."""
+        if n != self._n:
+            self._n = n
+            self._z = np.zeros((n, 3))
+            self._tau_prev = np.zeros((n, 3))
+            self._fresh = np.ones(n, dtype=bool)
+            self._d_hat = np.zeros((n, 3))
         self._fresh[rows] = True
         self._d_hat[rows] = 0.0
 
     @property
-    def disturbance_estimate(self) -> np.ndarray:
-        """The observer's current estimate d_hat of the lumped disturbance [N m], shape (N, 3)."""
+    def estimate(self) -> np.ndarray:
+        """The current estimate d_hat [N m], shape (N, 3) (a copy)."""
         return self._d_hat.copy()
 
-    def _nominal_terms(self, q, qd) -> np.ndarray:
-        if not self.gains.nominal_terms:
-            return np.zeros_like(q)
-        m = self.model
-        return m.coriolis_torque(q, qd) + m.damping_torque(q, qd) + m.gravity_vector(q)
+    def update(self, M: np.ndarray, n: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """Advance the observer to the current measurement and return d_hat, shape (N, 3).
 
-    def torque(self, parts):
-        g = self.gains
-        q, qd = parts["q"], parts["qd"]
-        M = self.model.mass_matrix(q).reshape(-1, 3, 3)
-        n = self._nominal_terms(q, qd)
-        alpha = g.alpha
-        # observer: a fresh episode starts with d_hat = 0; otherwise one backward-Euler step of
-        # zdot = -L z + L u with L = alpha M^-1, u = n - tau_prev - alpha qd, i.e. (M + alpha dt I) z+ = M z + alpha dt u
+        Args:
+            M: nominal mass matrices M(q), shape (N, 3, 3).
+            n: nominal C(q, qd) qd + D(q, qd) + G(q) (zeros for TSMC's literal (15)), shape (N, 3).
+            qd: joint rates, shape (N, 3).
+        """
+        alpha = self.alpha
+        # a fresh episode starts with d_hat = 0; otherwise one backward-Euler step of zdot = -L z + L u with
+        # L = alpha M^-1, u = n - tau_prev - alpha qd, i.e. (M + alpha dt I) z+ = M z + alpha dt u
         fresh = self._fresh
         z_start = -alpha * qd
         u = n - self._tau_prev - alpha * qd
@@ -98,6 +113,42 @@ class TSMCDOB(Controller):
         self._z = np.where(fresh[:, None], z_start, z_next)
         self._fresh[:] = False
         self._d_hat = self._z + alpha * qd
+        return self._d_hat
+
+    def applied(self, tau: np.ndarray) -> None:
+        """Told the torque actually applied in this period (after saturation), shape (N, 3)."""
+        self._tau_prev = tau
+
+
+class TSMCDOB(Controller):
+    """TSMC (14)-(15) with the disturbance observer (11)-(13), on the nominal model only."""
+
+    gains_type = TSMCDOBGains
+    default_gains = TSMCDOB_GAINS
+    name = "TSMC+DOB"
+
+    def _reset_rows(self, rows: np.ndarray) -> None:
+        if getattr(self, "_dob", None) is None:
+            self._dob = DisturbanceObserver(self.gains.alpha, self.dt)
+        self._dob.reset_rows(self._n, rows)
+
+    @property
+    def disturbance_estimate(self) -> np.ndarray:
+        """The observer's current estimate d_hat of the lumped disturbance [N m], shape (N, 3)."""
+        return self._dob.estimate
+
+    def _nominal_terms(self, q, qd) -> np.ndarray:
+        if not self.gains.nominal_terms:
+            return np.zeros_like(q)
+        m = self.model
+        return m.bias_torque(q, qd)                 # C(q, qd) qd + D(q, qd) + G(q) of the nominal model
+
+    def torque(self, parts):
+        g = self.gains
+        q, qd = parts["q"], parts["qd"]
+        M = self.model.mass_matrix(q).reshape(-1, 3, 3)
+        n = self._nominal_terms(q, qd)
+        d_hat = self._dob.update(M, n, qd)
         e = parts["q_ref"] - q
         edot = parts["qd_ref"] - qd
         gamma = np.asarray(g.gamma)
@@ -105,10 +156,10 @@ class TSMCDOB(Controller):
         v = parts["qdd_ref"] + g.ks * sig(s, g.beta)
         if g.equivalent_term:
             v = v + gamma * g.beta * np.maximum(np.abs(e), g.e_floor) ** (g.beta - 1.0) * edot
-        return np.einsum("nij,nj->ni", M, v) + n - self._d_hat
+        return np.einsum("nij,nj->ni", M, v) + n - d_hat
 
     def _applied(self, tau: np.ndarray) -> None:
-        self._tau_prev = tau
+        self._dob.applied(tau)
 
 
 # gamma from `python -m baselines.tune tsmc_dob_eq`: the same procedure, for the law with the equivalent term.

@@ -8,14 +8,18 @@ make that a rule, applied identically to every controller:
   plus ``FLUCTUATION_WEIGHT`` times the mean summed change of the normalised action per step (it rules out
   chattering, bang-bang gains, which win on error alone);
 * every term of a law stays active: PID is designed by pole placement (a triple pole at -omega on each joint's
-  nominal inertia, so the integral gain follows from omega) and SMC's switching gain stays above zero (in
+  nominal inertia, so the integral gain follows from omega), CTC likewise (a double pole at -omega of its
+  linearised loop, Kp = omega^2, Kd = 2 omega) and SMC's switching gain stays above zero (in
   ideal conditions both terms only cost, and a search free to drop them would return PD laws);
 * the gains: scaled by the nominal model's diagonal inertia at the middle of the positioning move (design
   data, not the plant) and searched on a fixed log-grid of one to three shape parameters; the best grid point
-  is kept. Table II's values (Ks = 10, alpha = 2, beta = 0.75) stay fixed.
+  is kept. Table II's values (Ks = 10, alpha = 2, beta = 0.75) stay fixed. The model-based laws need no
+  inertia scaling (CTC's gains act on accelerations; NMPC's weights on normalised errors and torques), and
+  NMPC's grid is over its rate and torque weights, with the horizon (0.3 s) and the position weight fixed.
 
-Run ``python -m baselines.tune`` (all controllers) or ``python -m baselines.tune pid``; the frozen gains in
-pid.py, smc.py and tsmc_dob.py are its output.
+Run ``python -m baselines.tune`` (all controllers but NMPC, which takes minutes and needs CasADi: ``python -m
+baselines.tune nmpc nmpc_dob``) or ``python -m baselines.tune pid``; the frozen gains in pid.py, smc.py,
+tsmc_dob.py, ctc.py and nmpc.py are its output.
 """
 
 from __future__ import annotations
@@ -31,6 +35,8 @@ import gymnasium as gym
 import numpy as np
 
 import uwmanip_gym  # noqa: F401  (registers the envs)
+from baselines.ctc import CTC, CTCDOB, CTCGains
+from baselines.nmpc import NMPC, NMPCDOB, NMPCGains
 from baselines.pid import PID, PIDGains
 from baselines.smc import SMC, SMCGains
 from baselines.tsmc_dob import TSMCDOB, TSMCDOBEq, TSMCDOBGains
@@ -46,6 +52,8 @@ SMC_GRID = {"lam": (1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0, 128.0), "k": np.geomsp
             "sigma": (0.05, 0.1, 0.2, 0.4)}
 SMC_PHI = 0.1              # boundary layer [rad/s]
 TSMC_GRID = {"gamma": np.geomspace(0.3, 20.0, 19)}
+CTC_GRID = {"omega": np.geomspace(1.0, 100.0, 31)}      # up to where dt = 10 ms limits the loop
+NMPC_GRID = {"qd_weight": np.geomspace(1e-4, 1e-1, 7), "torque_weight": np.geomspace(1e-4, 1e-1, 4)}
 
 
 def design_inertia(env: gym.Env) -> np.ndarray:
@@ -68,6 +76,16 @@ def tsmc_gains(gamma: float, equivalent_term: bool = False) -> TSMCDOBGains:
     return TSMCDOBGains(gamma=_round([gamma] * 3), equivalent_term=equivalent_term)
 
 
+def ctc_gains(omega: float) -> CTCGains:
+    """A double pole at -omega of the linearised loop edd + Kd edot + Kp e = 0: Kp = omega^2, Kd = 2 omega."""
+    return CTCGains(kp=_round([omega ** 2] * 3), kd=_round([2.0 * omega] * 3))
+
+
+def nmpc_gains(qd_weight: float, torque_weight: float) -> NMPCGains:
+    """NMPC's weights of the rate error and the torque (the position weight 1, the horizon 0.3 s)."""
+    return NMPCGains(qd_weight=_round([qd_weight])[0], torque_weight=_round([torque_weight])[0])
+
+
 def _round(values) -> tuple[float, ...]:
     """Four significant digits: the frozen gains in the code are exactly what the tuner evaluates."""
     return tuple(float(f"{v:.4g}") for v in values)
@@ -88,17 +106,22 @@ def cost(controller_cls, gains, envs: dict[str, gym.Env]) -> float:
 
 
 def candidates(name: str, m: np.ndarray, limits: np.ndarray) -> Iterable[tuple[dict, object]]:
-    grid = {"pid": PID_GRID, "smc": SMC_GRID, "tsmc_dob": TSMC_GRID, "tsmc_dob_eq": TSMC_GRID}[name]
+    grid = {"pid": PID_GRID, "smc": SMC_GRID, "tsmc_dob": TSMC_GRID, "tsmc_dob_eq": TSMC_GRID, "ctc": CTC_GRID,
+            "ctc_dob": CTC_GRID, "nmpc": NMPC_GRID, "nmpc_dob": NMPC_GRID}[name]
     build: Callable = {"pid": lambda **p: pid_gains(m, **p), "smc": lambda **p: smc_gains(m, limits, **p),
                        "tsmc_dob": lambda **p: tsmc_gains(**p),
-                       "tsmc_dob_eq": lambda **p: tsmc_gains(**p, equivalent_term=True)}[name]
+                       "tsmc_dob_eq": lambda **p: tsmc_gains(**p, equivalent_term=True),
+                       "ctc": lambda **p: ctc_gains(**p), "ctc_dob": lambda **p: ctc_gains(**p),
+                       "nmpc": lambda **p: nmpc_gains(**p), "nmpc_dob": lambda **p: nmpc_gains(**p)}[name]
     keys = list(grid)
     for values in itertools.product(*(grid[k] for k in keys)):
         point = {k: float(v) for k, v in zip(keys, values)}
         yield point, build(**point)
 
 
-CONTROLLER_CLASSES = {"pid": PID, "smc": SMC, "tsmc_dob": TSMCDOB, "tsmc_dob_eq": TSMCDOBEq}
+CONTROLLER_CLASSES = {"pid": PID, "smc": SMC, "tsmc_dob": TSMCDOB, "tsmc_dob_eq": TSMCDOBEq, "ctc": CTC,
+                      "ctc_dob": CTCDOB, "nmpc": NMPC, "nmpc_dob": NMPCDOB}
+SLOW = ("nmpc", "nmpc_dob")       # tuned only when named (minutes each, and CasADi)
 
 
 def ideal_envs() -> dict[str, gym.Env]:
@@ -128,19 +151,26 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("controllers", nargs="*", metavar="CONTROLLER",
-                        help=f"controllers to tune, of {list(CONTROLLER_CLASSES)} (default: all)")
+                        help=f"controllers to tune, of {list(CONTROLLER_CLASSES)} (default: all but {list(SLOW)})")
     parser.add_argument("--out", default=None, help="write the results as JSON to this file")
     args = parser.parse_args(argv)
     unknown = set(args.controllers) - set(CONTROLLER_CLASSES)
     if unknown:
         parser.error(f"unknown controllers {sorted(unknown)}; choose from {list(CONTROLLER_CLASSES)}")
-    results = [tune(name) for name in args.controllers or CONTROLLER_CLASSES]
+    if args.out is not None:                    # checked before the (long) tuning, not after it
+        import os
+
+        folder = os.path.dirname(os.path.abspath(args.out))
+        if not args.out or os.path.isdir(args.out) or not os.path.isdir(folder) or not os.access(folder, os.W_OK):
+            parser.error(f"--out {args.out!r} must be a file in an existing, writable folder")
+    results = [tune(name) for name in args.controllers or [c for c in CONTROLLER_CLASSES if c not in SLOW]]
     for r in results:
         print(f"{r['controller']}: cost {r['cost']:.5f} at {r['point']} (grid of {r['grid_size']})")
         print(f"  gains = {r['gains']}")
     if args.out:
-        with open(args.out, "w") as f:
-            json.dump(results, f, indent=1)
+        from uwmanip_gym.atomic import atomic_write_text
+
+        atomic_write_text(args.out, json.dumps(results, indent=1))
 
 
 if __name__ == "__main__":

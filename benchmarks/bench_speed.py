@@ -5,6 +5,8 @@
 
 Measures, with the "paper" disturbances on (the default):
 * steps/s of the single env through gym.make against Reacher-v5 through gym.make;
+* the cost per step of the "ocean" profile (friction, lift, waves; docs/model.md section 12) against "paper",
+  single env and batched (N = 4096), measured alternately so that both see the same load;
 * env-steps/s of the native batched env (gym.make_vec, vector_entry_point) at N = 1 ... 16384 against Reacher-v5
   in gymnasium's SyncVectorEnv (whose throughput hardly depends on N; measured at N = 64);
 * import time of uwmanip_gym, and the latency of the first reset + step in a fresh process, with numba's cache
@@ -40,7 +42,7 @@ def best_rate(fn, steps: int, repeats: int) -> float:
     return best
 
 
-def single_rate(env_id: str, steps: int, repeats: int, **kw) -> float:
+def _single_runner(env_id: str, **kw):
     env = gym.make(env_id, **kw)
     env.reset(seed=0)
     acts = np.stack([env.action_space.sample() for _ in range(1000)])
@@ -52,12 +54,17 @@ def single_rate(env_id: str, steps: int, repeats: int, **kw) -> float:
                 env.reset()
 
     run(1000)
+    return env, run
+
+
+def single_rate(env_id: str, steps: int, repeats: int, **kw) -> float:
+    env, run = _single_runner(env_id, **kw)
     rate = best_rate(run, steps, repeats)
     env.close()
     return rate
 
 
-def vector_rate(make, num_envs: int, steps: int, repeats: int) -> float:
+def _vector_runner(make, num_envs: int, steps: int):
     env = make(num_envs)
     env.reset(seed=0)
     acts = np.stack([env.action_space.sample() for _ in range(16)])
@@ -67,9 +74,26 @@ def vector_rate(make, num_envs: int, steps: int, repeats: int) -> float:
             env.step(acts[k % 16])
 
     run(max(2, steps // 10))
+    return env, run
+
+
+def vector_rate(make, num_envs: int, steps: int, repeats: int) -> float:
+    env, run = _vector_runner(make, num_envs, steps)
     rate = best_rate(run, steps, repeats) * num_envs
     env.close()
     return rate
+
+
+def paired_rates(runs: dict, steps: int, repeats: int) -> dict[str, float]:
+    """Best rates of several runners measured in turns (each repeat runs every one once), so that a change of the
+    machine's load hits all alike; the ratios of these are the fair comparison."""
+    best = dict.fromkeys(runs, 0.0)
+    for _ in range(repeats):
+        for name, run in runs.items():
+            t = time.perf_counter()
+            run(steps)
+            best[name] = max(best[name], steps / (time.perf_counter() - t))
+    return best
 
 
 def subprocess_seconds(code: str, repeats: int = 3, cold: bool = False) -> float:
@@ -113,6 +137,26 @@ def main() -> None:
             lambda k: gym.make_vec(ENV_ID, num_envs=k, vectorization_mode="vector_entry_point"), n,
             max(20, min(steps, 2 * steps // n)), repeats)
 
+    # the ocean physics against paper, in turns
+    envs, runs = [], {}
+    for dist in ("paper", "ocean"):
+        env, runs[f"single_{dist}"] = _single_runner(ENV_ID, disturbance=dist)
+        envs.append(env)
+    n_ocean = 4096 if not args.quick else 1024
+    for dist in ("paper", "ocean"):
+        env, runs[f"vec_{dist}"] = _vector_runner(
+            lambda k, d=dist: gym.make_vec(ENV_ID, num_envs=k, vectorization_mode="vector_entry_point", disturbance=d),
+            n_ocean, max(20, 2 * steps // n_ocean))
+        envs.append(env)
+    single = paired_rates({k: v for k, v in runs.items() if k.startswith("single")}, steps // 3, repeats)
+    batched = paired_rates({k: v for k, v in runs.items() if k.startswith("vec")}, max(20, 2 * steps // n_ocean),
+                           repeats)
+    for env in envs:
+        env.close()
+    res["paired_single_paper"], res["paired_single_ocean"] = single["single_paper"], single["single_ocean"]
+    res["paired_vec_paper"] = batched["vec_paper"] * n_ocean
+    res["paired_vec_ocean"] = batched["vec_ocean"] * n_ocean
+
     r1 = res["uwmanip_single"] / res["reacher_single"]
     print(f"# uwmanip-gym speed ({ENV_ID}, 'paper' disturbances; {os.cpu_count()} cores)\n")
     print("| measurement | uwmanip-gym | Reacher-v5 | ratio |")
@@ -125,6 +169,11 @@ def main() -> None:
         rate = res[f"uwmanip_vec{n}"]
         print(f"| batched N = {n}, env-steps/s (Reacher: SyncVectorEnv N = 64) | {rate:,.0f} | "
               f"{res['reacher_sync64']:,.0f} | {rate / res['reacher_sync64']:.1f}x |")
+    print(f"\n'ocean' against 'paper', cost per step (measured in turns): single env "
+          f"{res['paired_single_paper'] / res['paired_single_ocean']:.2f}x ({res['paired_single_ocean']:,.0f} vs "
+          f"{res['paired_single_paper']:,.0f} steps/s), batched N = {n_ocean} "
+          f"{res['paired_vec_paper'] / res['paired_vec_ocean']:.2f}x ({res['paired_vec_ocean']:,.0f} vs "
+          f"{res['paired_vec_paper']:,.0f} env-steps/s)")
     print(f"\nimport uwmanip_gym: {res['import_s']:.2f} s; first make + reset + step in a fresh process "
           f"(warm numba cache): {res['first_step_s']:.2f} s; the same with an empty numba cache (compiling): "
           f"{res['first_step_cold_s']:.1f} s")

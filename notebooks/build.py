@@ -164,73 +164,86 @@ for a, c in pairs:
         md("# 03 — Robustness to disturbances\n\n"
            "Every policy on the tracking task while one kind of disturbance grows from zero to several times its "
            "`\"paper\"` value: the ocean current, the parameter uncertainty (masses, hydrodynamic coefficients, "
-           "payload), the sensor noise, and all of them together. Mean joint RMSE with its 95% confidence band "
-           "over the seeds; where each policy breaks down."),
+           "payload), the sensor noise, and all of them together; where each policy breaks down.\n\n"
+           "The grid runs as a sweep (`agents.sweep`, [docs/sweeps.md](../docs/sweeps.md)): one trial per policy "
+           "and grid point, on Ray (here started in this process; `uwmanip sweep` runs the same spec on a "
+           "cluster). Each point shows the interquartile mean (IQM) of the joint RMSE over the episodes with its "
+           "95% percentile-bootstrap interval, which stays within the range of the errors and so positive on the "
+           "log axis; episodes that diverge are counted and ringed in red, not averaged away."),
         code(SETUP + """
-import dataclasses
-from agents import PRETRAINED, load_pretrained
-from agents.pretrained import display_name
-from baselines import CONTROLLERS
-from uwmanip_gym import PROFILES
+import tempfile
+import time
+from pathlib import Path
 
-PAPER = PROFILES["paper"]
-SCALES = [0.0, 1.0, 4.0] if QUICK else [0.0, 1.0, 2.0, 3.0, 4.0, 6.0]
-SEEDS = range(2) if QUICK else range(10)
+from agents import PRETRAINED
+from agents.sweep import run_sweep
+from agents.sweep.report import plot_grid
+
+SCALES = [0.0, 1.0, 4.0] if QUICK else [0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 5.0, 6.0]
+SEEDS = 2 if QUICK else 30
 ENV = "UWManip-Track-v0"
 GROUPS = {
-    "ocean current": ("current_speed", "current_std", "current_vertical_std"),
-    "parameter uncertainty": ("mass_uncertainty", "hydro_uncertainty", "payload_range", "payload_change_mass"),
-    "sensor noise": ("q_noise_std", "qd_noise_std"),
+    "ocean current": ["current_speed", "current_std", "current_vertical_std"],
+    "parameter uncertainty": ["mass_uncertainty", "hydro_uncertainty", "payload_range", "payload_change_mass"],
+    "sensor noise": ["q_noise_std", "qd_noise_std"],
 }
-
-
-def scaled(group, k):
-    \"\"\"The paper profile with one group of disturbances scaled by k and the others as in the paper.\"\"\"
-    if group == "all":
-        return PAPER.scaled(k)
-    full = PAPER.scaled(k)
-    return dataclasses.replace(PAPER, **{f: getattr(full, f) for f in GROUPS[group]})
-
-
-policies = {name: CONTROLLERS[name].from_env for name in ("PID", "SMC", "TSMC+DOB")}
-for (env_id, algo) in PRETRAINED:
-    if env_id == ENV:
-        policies[display_name(algo)] = (lambda e, a=algo: load_pretrained(ENV, a, env=e))
-print(list(policies))"""),
-        code("""results = {}   # (group, k) -> Evaluation
-for group in list(GROUPS) + ["all"]:
-    for k in SCALES:
-        results[group, k] = evaluate(policies, ENV, SEEDS, env_kwargs={"disturbance": scaled(group, k)},
-                                     keep_traces=False, progress=False)
-print(len(results), "sweep points")"""),
+# the sweep spec (what a sweeps/*.yml file holds): each group of the "paper" profile scaled by k, the others
+# as in the paper; "all" scales the whole profile
+spec = {
+    "name": "robustness",
+    "env_ids": [ENV],
+    "disturbances": [{"grid": g, "base": "paper", "scale": SCALES, "fields": f} for g, f in GROUPS.items()]
+                    + [{"grid": "all", "base": "paper", "scale": SCALES}],
+    "policies": [{"controller": c} for c in ("PID", "SMC", "TSMC+DOB")]
+                + [{"pretrained": algo} for (env_id, algo) in PRETRAINED if env_id == ENV],
+    "eval_seeds": {"start": 0, "count": SEEDS},
+    "cpus_per_trial": 1,
+}"""),
+        code("""t0 = time.perf_counter()
+scratch = tempfile.TemporaryDirectory(prefix="uwmanip-robustness-") if QUICK else None   # quick: nothing kept
+out = Path(scratch.name) if QUICK else Path("results/sweeps") / time.strftime("robustness-%Y%m%d-%H%M%S")
+result = run_sweep(spec, out=out, verbose=0, figures=False)
+if scratch is not None:
+    scratch.cleanup()
+assert not result.failed and not result.interrupted, [(t.trial.key, t.error) for t in result.failed]
+summary = result.summary                   # one row per policy and grid point (summary.csv)
+policies = [p.name for p in result.spec.policies]
+print(f"{len(result.trials)} trials, {SEEDS} episodes each, in {time.perf_counter() - t0:.0f} s; policies: {policies}")
+if not QUICK:
+    print(f"results (trials.csv, summary.csv, report.md): {out}")"""),
         code("""fig, axes = plt.subplots(2, 2, figsize=(11, 7.5), sharey=True)
-for ax, group in zip(axes.ravel(), list(GROUPS) + ["all"]):
+for ax, grid in zip(axes.ravel(), list(GROUPS) + ["all"]):
     for i, name in enumerate(policies):
-        rows = [next(r for r in results[group, k].summary(["joint_rmse"]) if r["policy"] == name) for k in SCALES]
-        mean = np.array([r["joint_rmse"] for r in rows]); half = np.nan_to_num([r["joint_rmse_ci95"] for r in rows])
-        ax.plot(SCALES, mean, "o-", color=plotting._color(name, i), label=name)
-        ax.fill_between(SCALES, np.maximum(mean - half, 1e-6), mean + half, color=plotting._color(name, i), alpha=0.2)
+        plot_grid(ax, summary, name, grid, ENV, "joint_rmse", color=plotting.COLORS.get(name, f"C{(i + 3) % 10}"))
     ax.axhline(0.05, color="k", ls=":", lw=0.8)
-    ax.set_yscale("log"); ax.set_title(group); ax.set_xlabel("× the paper's magnitude"); ax.grid(alpha=0.3)
+    ax.set_yscale("log"); ax.set_title(grid); ax.set_xlabel("× the paper's magnitude"); ax.grid(alpha=0.3)
 axes[0, 0].set_ylabel("joint RMSE [rad]"); axes[1, 0].set_ylabel("joint RMSE [rad]")
 axes[0, 0].legend(fontsize=8)
-fig.suptitle("Tracking error as the disturbances grow (mean and 95% CI; dotted: 0.05 rad)"); fig.tight_layout(); plt.show()"""),
-        md("## Where each policy breaks down\n\nThe smallest scale at which the mean joint RMSE exceeds 0.05 rad "
-           "(about 3°) or an episode diverges; \"—\" if it never does within the sweep."),
-        code("""rows = ["| policy | " + " | ".join(list(GROUPS) + ["all"]) + " |", "|---|" + "---|" * (len(GROUPS) + 1)]
+fig.suptitle(f"Tracking error as the disturbances grow (IQM and 95% bootstrap CI over {SEEDS} episodes; "
+             "red rings: diverged episodes k/n; dotted: 0.05 rad)", fontsize=10)
+fig.tight_layout(); plt.show()"""),
+        md("## Where each policy breaks down\n\nThe smallest scale at which the IQM of the joint RMSE exceeds "
+           "0.05 rad (about 3°) or an episode diverges (\"—\" if it never does within the sweep), and the diverged "
+           "episodes along each grid (scale: count, of the episodes per point)."),
+        code("""def row_of(name, grid, k):
+    return next(r for r in summary if r["policy"] == name and r["grid"] == grid and r["grid_value"] == k)
+
+
+head = "| policy | " + " | ".join(list(GROUPS) + ["all"]) + " |\\n|---|" + "---|" * (len(GROUPS) + 1)
+broke_rows, diverged_rows = [head], [head]
 for name in policies:
-    cells = []
-    for group in list(GROUPS) + ["all"]:
-        broke = "—"
-        for k in SCALES:
-            r = next(r for r in results[group, k].summary(["joint_rmse", "diverged"]) if r["policy"] == name)
-            if r["joint_rmse"] > 0.05 or r["diverged"] > 0:
-                broke = f"{k:g}×"
-                break
-        cells.append(broke)
-    rows.append(f"| {name} | " + " | ".join(cells) + " |")
-display(Markdown("\\n".join(rows)))"""),
-        md("## Reading (full mode: 10 seeds per point)\n\n"
+    broke, diverged = [], []
+    for grid in list(GROUPS) + ["all"]:
+        rows = [row_of(name, grid, k) for k in SCALES]
+        first = next((f"{k:g}×" for k, r in zip(SCALES, rows) if r["joint_rmse_iqm"] > 0.05 or r["diverged"] > 0),
+                     "—")
+        broke.append(first)
+        diverged.append(", ".join(f"{k:g}×: {r['diverged']}" for k, r in zip(SCALES, rows) if r["diverged"]) or "0")
+    broke_rows.append(f"| {name} | " + " | ".join(broke) + " |")
+    diverged_rows.append(f"| {name} | " + " | ".join(diverged) + " |")
+display(Markdown("**Breakdown scale**\\n\\n" + "\\n".join(broke_rows)))
+display(Markdown(f"**Diverged episodes** (of {SEEDS} per point)\\n\\n" + "\\n".join(diverged_rows)))"""),
+        md("## Reading (full mode: 30 seeds per point)\n\n"
            "* **Ocean current**: up to 2× (a 0.5 m/s mean current) every controller tracks about as in calm "
            "water; at 4× the errors grow several-fold and at 6× (1.5 m/s) every policy loses the path, as the drag "
            "torques approach the actuator limits.\n"
@@ -256,14 +269,20 @@ def build(names, execute: bool) -> None:
                            resources={"metadata": {"path": str(HERE.parent)}}).execute()
             print(f"{name}: executed in {time.perf_counter() - t0:.0f} s"
                   f"{' (quick mode)' if os.environ.get('UWMANIP_QUICK') == '1' else ''}")
-        nbformat.write(nb, HERE / name)
+        from uwmanip_gym.atomic import atomic_open
+
+        with atomic_open(HERE / name, "w", encoding="utf-8") as f:    # an error leaves the committed notebook
+            nbformat.write(nb, f)
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("names", nargs="*", default=list(NOTEBOOKS), help="notebooks to build (default: all)")
     parser.add_argument("--execute", action="store_true", help="run them and store the outputs")
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
+    unknown = sorted(set(args.names) - set(NOTEBOOKS))
+    if unknown:                                 # before building (and executing) any of them
+        parser.error(f"unknown notebooks {unknown}; choose from {list(NOTEBOOKS)}")
     build(args.names, args.execute)
 
 

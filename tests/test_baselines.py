@@ -427,10 +427,11 @@ def test_sig_is_the_signed_power():
 
 
 def test_controllers_registry():
-    from baselines import TSMCDOBEq
+    from baselines import CTC, CTCDOB, TSMCDOBEq
 
-    assert CONTROLLERS == {"PID": PID, "SMC": SMC, "TSMC+DOB": TSMCDOB, "TSMC+DOB+eq": TSMCDOBEq}
-    assert {cls.name for cls in CLASSES} | {"TSMC+DOB+eq"} == set(CONTROLLERS)
+    assert CONTROLLERS == {"PID": PID, "SMC": SMC, "TSMC+DOB": TSMCDOB, "TSMC+DOB+eq": TSMCDOBEq, "CTC": CTC,
+                           "CTC+DOB": CTCDOB}                 # CTC's own tests: tests/test_ctc.py
+    assert {cls.name for cls in CLASSES} | {"TSMC+DOB+eq", "CTC", "CTC+DOB"} == set(CONTROLLERS)
     assert TSMCDOBEq.default_gains.equivalent_term and not TSMCDOB.default_gains.equivalent_term
 
 

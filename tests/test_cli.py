@@ -49,18 +49,19 @@ def test_figures_are_png_images(compare_run):
 def test_csv_outputs_have_one_row_per_episode_policy_and_comparison(compare_run):
     _, out = compare_run
     episodes = list(csv.DictReader(open(out / "episodes.csv")))
-    assert len(episodes) == 2 * 3 * 2                        # tasks x policies x seeds
-    assert {r["policy"] for r in episodes} == {"PID", "SMC", "TSMC+DOB"}
+    assert len(episodes) == 2 * len(cli.DEFAULT_CONTROLLERS) * 2         # tasks x policies x seeds
+    assert {r["policy"] for r in episodes} == set(cli.DEFAULT_CONTROLLERS)
     assert {r["env_id"] for r in episodes} == {"UWManip-Position-v0", "UWManip-Track-v0"}
     assert {r["seed"] for r in episodes} == {"0", "1"}
     for r in episodes:
         assert float(r["joint_rmse"]) > 0 and float(r["diverged"]) == 0.0
     summary = list(csv.DictReader(open(out / "summary.csv")))
-    assert len(summary) == 2 * 3
+    assert len(summary) == 2 * len(cli.DEFAULT_CONTROLLERS)
     assert all(r["episodes"] == "2" for r in summary)
     paired = list(csv.DictReader(open(out / "paired.csv")))
-    assert len(paired) == 2 * len(cli.PAIRED_METRICS) * 2  # tasks x metrics x (PID, SMC)
-    assert {r["a"] for r in paired} == {"TSMC+DOB"} and {r["b"] for r in paired} == {"PID", "SMC"}
+    others = set(cli.DEFAULT_CONTROLLERS) - {"TSMC+DOB"}
+    assert len(paired) == 2 * len(cli.PAIRED_METRICS) * len(others)  # tasks x metrics x (PID, SMC, CTC, ...)
+    assert {r["a"] for r in paired} == {"TSMC+DOB"} and {r["b"] for r in paired} == others
     assert all(r["n"] == "2" for r in paired)
 
 
@@ -70,7 +71,7 @@ def test_results_json_holds_settings_and_claims(compare_run):
     assert data["settings"]["seeds"] == [0, 1]
     assert data["settings"]["disturbance"] == "paper"
     assert data["settings"]["tasks"] == ["UWManip-Position-v0", "UWManip-Track-v0"]
-    assert len(data["episodes"]) == 12
+    assert len(data["episodes"]) == 2 * len(cli.DEFAULT_CONTROLLERS) * 2
     claims = data["claims"]
     assert len(claims) == 10
     for c in claims:
@@ -138,14 +139,71 @@ def test_unknown_policy_returns_2(tmp_path, capsys):
                      "--no-progress"])
     assert code == 2
     assert "LQR" in capsys.readouterr().err
-    assert not (tmp_path / "x" / "results.json").exists()
+    assert not (tmp_path / "x").exists()
 
 
-@pytest.mark.parametrize("seeds", ["0", "-3"])
-def test_non_positive_seeds_return_2(tmp_path, capsys, seeds):
-    assert cli.main(["compare", "--seeds", seeds, "--out", str(tmp_path / "x"), "--no-progress"]) == 2
-    assert "--seeds" in capsys.readouterr().err
-    assert not (tmp_path / "x" / "results.json").exists()
+@pytest.mark.parametrize("flag, value", [("--seeds", "0"), ("--seeds", "-3"), ("--seed-start", "-1")])
+def test_invalid_seeds_return_2_and_create_nothing(tmp_path, capsys, flag, value):
+    out = tmp_path / "new" / "deeper"
+    assert cli.main(["compare", flag, value, "--out", str(out), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert flag in err and value in err and "Traceback" not in err
+    assert not (tmp_path / "new").exists(), "a refused command creates no folder"
+
+
+def test_compare_refuses_an_existing_file_as_out(tmp_path, capsys):
+    target = tmp_path / "results.txt"
+    target.write_text("someone's notes")
+    assert cli.main(["compare", "--seeds", "1", "--out", str(target), "--no-progress"]) == 2
+    assert "is not a folder" in capsys.readouterr().err
+    assert target.read_text() == "someone's notes"
+    assert [p.name for p in tmp_path.iterdir()] == ["results.txt"]
+    assert cli.main(["compare", "--seeds", "1", "--out", str(target / "sub"), "--no-progress"]) == 2
+    assert "is a file" in capsys.readouterr().err
+    assert [p.name for p in tmp_path.iterdir()] == ["results.txt"]
+
+
+def test_compare_refuses_a_task_none_of_the_policies_runs_on(tmp_path, capsys):
+    from agents import PRETRAINED
+    from agents.pretrained import display_name
+
+    track_only = [display_name(a) for e, a in PRETRAINED if e == "UWManip-Track-v0"
+                  and ("UWManip-Position-v0", a) not in PRETRAINED]
+    if not track_only:
+        pytest.skip("no agent shipped for the tracking task only")
+    code = cli.main(["compare", "--seeds", "1", "--tasks", "position", "--policies", track_only[0],
+                     "--out", str(tmp_path / "x"), "--no-progress"])
+    assert code == 2
+    assert "UWManip-Position-v0" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()
+
+
+def test_compare_leaves_no_temporary_files(compare_run):
+    _, out = compare_run
+    assert not [p.name for p in out.iterdir() if p.name.startswith(".") or p.suffix == ".tmp"]
+
+
+def test_a_failed_compare_keeps_the_previous_results(tmp_path, monkeypatch):
+    """Results are written only after the episodes ran, each file atomically."""
+    import uwmanip_gym.evaluation as evaluation
+
+    out = tmp_path / "res"
+    argv = ["compare", "--seeds", "1", "--tasks", "position", "--policies", "PID", "--no-figures", "--no-progress",
+            "--out", str(out)]
+    assert cli.main(argv) == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("simulated crash in an episode")
+
+    monkeypatch.setattr(evaluation, "evaluate", broken)
+    with pytest.raises(RuntimeError):
+        cli.main(argv)
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    fresh = tmp_path / "fresh"
+    with pytest.raises(RuntimeError):
+        cli.main(argv[:-1] + [str(fresh)])
+    assert not fresh.exists(), "a failed run leaves no empty folder"
 
 
 def test_bad_arguments_exit_2(capsys):

@@ -10,7 +10,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from uwmanip_gym import PROFILES, ArmModel, ArmParams, DisturbanceConfig
+from uwmanip_gym import PAPER_POSITIONING, PROFILES, ArmModel, ArmParams, DisturbanceConfig
 from uwmanip_gym.envs import UWManipEnv
 
 AIR = ArmParams(fluid_density=0.0)
@@ -280,7 +280,8 @@ def test_common_random_numbers_across_policies(env_id, profile):
 # ---- DisturbanceConfig -----------------------------------------------------------------------------------------------
 SCALAR_FIELDS = ("current_speed", "current_std", "current_vertical_std", "current_time_constant", "mass_uncertainty",
                  "hydro_uncertainty", "payload_change_probability", "torque_noise_std", "q_noise_std",
-                 "qd_noise_std")
+                 "qd_noise_std", "friction_uncertainty", "payload_density", "lift_coefficient", "strouhal_number",
+                 "wave_height", "wave_period", "wave_peak_enhancement", "wave_depth")
 
 
 @pytest.mark.parametrize("name", SCALAR_FIELDS)
@@ -305,10 +306,48 @@ def test_config_rejects_negative_and_non_finite(name):
     {"hydro_uncertainty": 1.0},
     {"current_time_constant": 0.0},
     {"payload_change_probability": 1.01},
+    {"friction_uncertainty": 1.0},
+    {"joint_coulomb_friction": (0.1, -0.1, 0.0)},
+    {"joint_viscous_friction": (0.1, 0.2)},
+    {"joint_coulomb_friction": (0.1, float("nan"), 0.0)},
+    {"strouhal_number": 0.0},
+    {"wave_depth": 0.0},
+    {"wave_period": 0.5},
+    {"wave_peak_enhancement": 0.9},
+    {"lift_coefficient": 2.5},
+    {"wave_height": 31.0},
 ], ids=str)
 def test_config_rejects_bad_values(kwargs):
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=next(iter(kwargs))):
         DisturbanceConfig(**kwargs)
+
+
+@pytest.mark.parametrize("kwargs", [{"finite_length_drag": 1}, {"finite_length_drag": "yes"},
+                                    {"joint_coulomb_friction": 0.5}, {"lift_coefficient": True}], ids=str)
+def test_config_refuses_values_of_the_wrong_kind(kwargs):
+    with pytest.raises(TypeError, match=next(iter(kwargs))):
+        DisturbanceConfig(**kwargs)
+
+
+def test_config_scales_the_ocean_magnitudes_and_keeps_the_laws():
+    ocean = PROFILES["ocean"]
+    half = ocean.scaled(0.5)
+    assert half.joint_coulomb_friction == pytest.approx(tuple(0.5 * x for x in ocean.joint_coulomb_friction))
+    assert half.wave_height == pytest.approx(0.5 * ocean.wave_height)
+    assert half.lift_coefficient == pytest.approx(0.5 * ocean.lift_coefficient)
+    assert half.friction_uncertainty == pytest.approx(0.5 * ocean.friction_uncertainty)
+    for keep in ("wave_period", "wave_depth", "wave_peak_enhancement", "strouhal_number", "payload_density",
+                 "finite_length_drag"):
+        assert getattr(half, keep) == getattr(ocean, keep), keep
+    big = ocean.scaled(7.0)                           # capped so that the config stays valid
+    assert big.lift_coefficient == 2.0 and big.friction_uncertainty == 0.95
+    assert DisturbanceConfig(wave_height=20.0).scaled(2.0).wave_height == 30.0
+
+
+def test_unbounded_drawn_friction_is_refused_at_construction():
+    with pytest.raises(ValueError, match="coulomb_friction"):
+        gym.make("UWManip-Track-v0", disturbance=DisturbanceConfig(joint_coulomb_friction=(9e3, 0.0, 0.0),
+                                                                   friction_uncertainty=0.5))
 
 
 def test_config_accepts_edge_values():
@@ -354,12 +393,16 @@ def test_scaled_zero_is_no_disturbance(profile, env_id):
     assert not np.allclose(obs_p, obs_n)
 
 
+LAW_FIELDS = ("current_time_constant", "strouhal_number", "wave_period", "wave_peak_enhancement", "wave_depth")
+
+
 def test_none_profile_is_all_zero():
     none = PROFILES["none"]
     for name in SCALAR_FIELDS:
-        if name != "current_time_constant":
+        if name not in LAW_FIELDS:                   # a law's shape, not a magnitude: it is not a source
             assert getattr(none, name) == 0.0, name
     assert none.payload_range == (0.0, 0.0)
+    assert not none.finite_length_drag and not any(none.joint_coulomb_friction + none.joint_viscous_friction)
 
 
 # ---- the Gauss-Markov ocean current ----------------------------------------------------------------------------------
@@ -387,7 +430,7 @@ def test_mean_current_speed_and_heading():
 def test_gauss_markov_current_statistics(T):
     std_h, std_v, dt = 0.1, 0.03, 0.01
     cfg = DisturbanceConfig(current_std=std_h, current_vertical_std=std_v, current_time_constant=T)
-    env = UWManipEnv("position", disturbance=cfg, dt=dt)
+    env = UWManipEnv(dataclasses.replace(PAPER_POSITIONING, duration=3000.0), disturbance=cfg, dt=dt)
     env.reset(seed=12)
     n = 120_000 if T < 0.5 else 300_000
     v = np.empty((n, 3))
@@ -431,7 +474,7 @@ def test_current_initial_state_is_stationary_paper():
 def test_torque_noise_statistics():
     """Actuator noise enters as torque: in air with a perfect model, tau_dis is exactly the torque noise."""
     cfg = DisturbanceConfig(torque_noise_std=0.5)
-    env = UWManipEnv("position", params=AIR, disturbance=cfg)
+    env = UWManipEnv(dataclasses.replace(PAPER_POSITIONING, duration=30.0), params=AIR, disturbance=cfg)
     env.reset(seed=0)
     tds = []
     for _ in range(3000):

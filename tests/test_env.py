@@ -231,22 +231,20 @@ def test_step_before_reset_raises():
         e.step(np.zeros(3))
     # and on the raw env too (no wrapper to catch it)
     raw = UWManipEnv("track")
-    with pytest.raises(RuntimeError, match="reset"):
+    with pytest.raises(gym.error.ResetNeeded, match="reset"):
         raw.step(np.zeros(3))
     with pytest.raises(RuntimeError):
         _ = raw.plant
 
 
-BAD_KWARGS = [
+BAD_KWARGS = [          # values of the right kind, out of range: ValueError
     ("UWManip-Track-v0", {"disturbance": "hurricane"}),
-    ("UWManip-Track-v0", {"disturbance": 3}),
     ("UWManip-Track-v0", {"dt": 0.0}),
     ("UWManip-Track-v0", {"dt": -0.01}),
     ("UWManip-Track-v0", {"dt": float("nan")}),
     ("UWManip-Track-v0", {"dt": float("inf")}),
     ("UWManip-Track-v0", {"substeps": 0}),
     ("UWManip-Track-v0", {"substeps": -2}),
-    ("UWManip-Track-v0", {"substeps": 1.5}),
     ("UWManip-Track-v0", {"render_mode": "ansi"}),
     ("UWManip-Track-v0", {"task": "swim"}),
     ("UWManip-Position-v0", {"task": "swim"}),
@@ -254,16 +252,27 @@ BAD_KWARGS = [
     ("UWManip-Track-v0", {"reward_weights": (1.0, -0.01, 0.01)}),
     ("UWManip-Track-v0", {"reward_weights": (1.0, 0.01)}),
     ("UWManip-Track-v0", {"reward_weights": (1.0, float("nan"), 0.01)}),
-    ("UWManip-Track-v0", {"params": {"fluid_density": 0.0}}),
-    ("UWManip-Track-v0", {"params": "air"}),
     ("UWManip-Track-v0", {"max_joint_speed": 0.0}),
     ("UWManip-Track-v0", {"max_joint_speed": float("nan")}),
+]
+BAD_TYPE_KWARGS = [     # values of the wrong kind: TypeError naming the argument
+    ("UWManip-Track-v0", {"disturbance": 3}),
+    ("UWManip-Track-v0", {"substeps": 1.5}),
+    ("UWManip-Track-v0", {"params": {"fluid_density": 0.0}}),
+    ("UWManip-Track-v0", {"params": "air"}),
+    ("UWManip-Track-v0", {"task": 3}),
 ]
 
 
 @pytest.mark.parametrize("env_id,kwargs", BAD_KWARGS, ids=[f"{i}-{k}" for i, k in BAD_KWARGS])
 def test_invalid_kwargs_raise_at_construction(env_id, kwargs):
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=next(iter(kwargs))):
+        gym.make(env_id, **kwargs)
+
+
+@pytest.mark.parametrize("env_id,kwargs", BAD_TYPE_KWARGS, ids=[f"{i}-{k}" for i, k in BAD_TYPE_KWARGS])
+def test_wrongly_typed_kwargs_raise_type_error_at_construction(env_id, kwargs):
+    with pytest.raises(TypeError, match=next(iter(kwargs))):
         gym.make(env_id, **kwargs)
 
 
@@ -466,20 +475,19 @@ def test_render_without_mode_returns_none():
         assert e.render() is None
 
 
-def test_info_layout_matches_the_kernel_record():
-    """record_to_info spells the record layout out for speed; it must agree with the kernel's offsets."""
-    from uwmanip_gym import _env_kernel as E
-    from uwmanip_gym.envs.uwmanip_env import INFO_VECTORS, record_to_info
+def test_info_is_the_step_record_read_by_name():
+    """record_to_info is written out from the STEP_RECORD layout: every info value is the record's field of that
+    name, and the keys are the record's fields (but the reward) and diverged."""
+    from uwmanip_gym.envs.uwmanip_env import RECORD_WORDS, record_to_info
+    from uwmanip_gym.layouts import STEP_RECORD
 
-    offsets = {"q": E.R_Q, "qd": E.R_QD, "q_ref": E.R_QREF, "qd_ref": E.R_QDREF, "qdd_ref": E.R_QDDREF,
-               "ee_pos": E.R_EE, "ee_ref": E.R_EEREF, "current": E.R_CURRENT, "tau_dis": E.R_TAU_DIS,
-               "tau": E.R_TAU}
-    rec = np.arange(E.N_REC, dtype=float) + 0.5
+    rec = np.arange(RECORD_WORDS, dtype=float) + 0.5
+    named = rec.view(STEP_RECORD)[0]
     info = record_to_info(rec, True)
-    assert list(offsets) == list(INFO_VECTORS)
-    for j, name in enumerate(INFO_VECTORS):
-        assert offsets[name] == 3 * j
-        np.testing.assert_array_equal(info[name], rec[offsets[name]:offsets[name] + 3])
-    assert info["t"] == rec[E.R_TIME] and info["payload_mass"] == rec[E.R_PAYLOAD]
-    assert info["reward_tracking"] == -rec[E.R_COST_TRACK] and info["reward_effort"] == -rec[E.R_COST_EFFORT]
-    assert info["reward_velocity"] == -rec[E.R_COST_VEL] and info["diverged"] is True
+    assert set(info) == (set(STEP_RECORD.names) - {"reward"}) | {"diverged"}
+    for name in STEP_RECORD.names:
+        if name != "reward":
+            np.testing.assert_array_equal(info[name], named[name])
+    assert info["diverged"] is True
+    assert isinstance(info["t"], float)
+    assert np.shares_memory(info["q"], rec)           # views into the fresh record, no copies

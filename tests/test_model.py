@@ -173,6 +173,23 @@ def test_christoffel_matrix_times_qd_is_coriolis_torque(named_params, q, qd):
                np.abs(model.mass_matrix(q)).max() * np.abs(qd).max() ** 2)
 
 
+def test_bias_torque_is_the_equation_of_motion_less_inertia(named_params):
+    """n(q, qd) = C qd + D + G bit for bit (the controllers rely on it), and M qdd + n = tau at the forward
+    dynamics' qdd, in still water and in a current."""
+    _, p = named_params
+    model = ArmModel(p)
+    rng = np.random.default_rng(4)
+    q, qd, v = rng.normal(size=(64, 3)), 3 * rng.normal(size=(64, 3)), 0.5 * rng.normal(size=(64, 3))
+    for current in (None, v):
+        expected = model.coriolis_torque(q, qd) + model.damping_torque(q, qd, current) + model.gravity_vector(q)
+        np.testing.assert_array_equal(model.bias_torque(q, qd, current), expected)
+        tau = 5 * rng.normal(size=(64, 3))
+        qdd = model.forward_dynamics(q, qd, tau, current)
+        np.testing.assert_allclose(np.einsum("nij,nj->ni", model.mass_matrix(q), qdd)
+                                   + model.bias_torque(q, qd, current), tau, rtol=0, atol=1e-9)
+    assert model.bias_torque(q[0], qd[0]).shape == (3,)
+
+
 # ---- energy ---------------------------------------------------------------------------------------------------
 def _rk4(model, q, qd, dt, n_steps, current=None):
     """Classical RK4 with tau = 0 on a batch of states; returns the states at every step (n_steps + 1, N, 3)."""
@@ -622,6 +639,8 @@ def test_length_one_batches_broadcast_or_raise(method, which):
 @pytest.mark.parametrize("kwargs", [
     dict(lengths=(0.5, 0.4)), dict(radii=(0.05, -0.01, 0.03)), dict(density=0.0), dict(fluid_density=-1.0),
     dict(payload_mass=float("nan")), dict(torque_limits=(1.0, 0.0, 1.0)), dict(drag_coefficient=-0.1),
+    dict(coulomb_friction=(0.1, -0.1, 0.0)), dict(viscous_friction=(0.1, 0.1)), dict(payload_volume=-1e-3),
+    dict(payload_volume=11.0), dict(drag_factors=(1.0, 1.0, 1.0)), dict(drag_factors=(-0.1, 1.0)),
 ])
 def test_bad_params_raise(kwargs):
     with pytest.raises(ValueError):

@@ -75,7 +75,7 @@ def test_reset_and_step_return_sb3_types(env_id):
 
 def test_default_time_limit_is_the_registered_one():
     env = make_sb3_vec_env("UWManip-Position-v0", 2)
-    assert env.venv.max_episode_steps == gym.spec("UWManip-Position-v0").max_episode_steps
+    assert env.venv.max_episode_steps == gym.make("UWManip-Position-v0").spec.max_episode_steps == 500
     env = make_sb3_vec_env("UWManip-Track-v0", 2, max_episode_steps=10)
     assert env.venv.max_episode_steps == 10
 

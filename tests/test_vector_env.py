@@ -107,8 +107,8 @@ def test_make_vec_returns_native_vector_env(env_id):
     single = gym.make(env_id)
     assert isinstance(venv.unwrapped, UWManipVectorEnv)
     assert venv.num_envs == n
-    assert venv.unwrapped.max_episode_steps == gym.spec(env_id).max_episode_steps
-    assert venv.unwrapped.max_episode_steps in (500, 700)
+    assert venv.unwrapped.max_episode_steps == single.spec.max_episode_steps == venv.spec.max_episode_steps
+    assert venv.unwrapped.max_episode_steps == {"UWManip-Position-v0": 500, "UWManip-Track-v0": 700}[env_id]
     assert venv.single_observation_space == single.observation_space
     assert venv.single_action_space == single.action_space
     assert venv.observation_space == batch_space(single.observation_space, n)
@@ -505,7 +505,7 @@ def test_integer_actions_are_accepted_like_floats():
 
 def test_step_before_reset_raises():
     venv = make_vec("UWManip-Track-v0", 2)
-    with pytest.raises(RuntimeError, match="reset"):
+    with pytest.raises(gym.error.ResetNeeded, match="reset"):
         venv.step(np.zeros((2, 3), dtype=np.float32))
 
 
@@ -515,21 +515,23 @@ def test_wrong_number_of_seeds_raises(venv3, seeds):
         venv3.reset(seed=seeds)
 
 
-@pytest.mark.parametrize("num_envs", [0, -1, 2.5, "3", None])
-def test_invalid_num_envs_raises(num_envs):
-    with pytest.raises(ValueError, match="num_envs"):
+@pytest.mark.parametrize("num_envs,error", [(0, ValueError), (-1, ValueError), (2 ** 21, ValueError),
+                                            (2.5, TypeError), ("3", TypeError), (None, TypeError),
+                                            (True, TypeError)])
+def test_invalid_num_envs_raises(num_envs, error):
+    with pytest.raises(error, match="num_envs"):
         UWManipVectorEnv(num_envs, task="track")
 
 
-@pytest.mark.parametrize("num_envs", [0, -1, 2.5])
-def test_invalid_num_envs_raises_through_make_vec(num_envs):
-    with pytest.raises(ValueError, match="num_envs"):
+@pytest.mark.parametrize("num_envs,error", [(0, ValueError), (-1, ValueError), (2.5, TypeError)])
+def test_invalid_num_envs_raises_through_make_vec(num_envs, error):
+    with pytest.raises(error, match="num_envs"):
         make_vec("UWManip-Track-v0", num_envs)
 
 
-@pytest.mark.parametrize("steps", [0, -3, 2.5])
-def test_invalid_max_episode_steps_raises(steps):
-    with pytest.raises(ValueError, match="max_episode_steps"):
+@pytest.mark.parametrize("steps,error", [(0, ValueError), (-3, ValueError), (2.5, TypeError), (True, TypeError)])
+def test_invalid_max_episode_steps_raises(steps, error):
+    with pytest.raises(error, match="max_episode_steps"):
         UWManipVectorEnv(2, max_episode_steps=steps)
 
 
@@ -554,13 +556,16 @@ def test_render_mode_raises(render_mode):
 
 @pytest.mark.parametrize("kwargs", [{"disturbance": "bogus"}, {"dt": 0}, {"dt": -0.01}, {"substeps": 0},
                                     {"task": "swim"}, {"path": "nowhere"}, {"max_joint_speed": 0.0},
-                                    {"reward_weights": (1.0, -1.0, 0.0)}, {"params": "not params"}],
+                                    {"reward_weights": (1.0, -1.0, 0.0)}, {"params": "not params"},
+                                    {"randomize": "no"}, {"dt": True}],
                          ids=lambda kw: next(iter(kw)))
 def test_invalid_env_kwargs_raise(kwargs):
-    with pytest.raises(ValueError):
+    name, value = next(iter(kwargs.items()))
+    error = TypeError if name in ("params", "randomize") or value is True else ValueError
+    with pytest.raises(error, match=name):
         UWManipVectorEnv(2, **kwargs)
     if "task" not in kwargs:
-        with pytest.raises(ValueError):
+        with pytest.raises(error, match=name):
             make_vec("UWManip-Position-v0", 2, **kwargs)
 
 

@@ -3,21 +3,33 @@
 ``import uwmanip_gym`` registers ``UWManip-Position-v0`` (Table III) and ``UWManip-Track-v0`` (Table IV).
 """
 
-from gymnasium.envs.registration import register
+# The one version string: pyproject.toml reads it ([tool.setuptools.dynamic]) by parsing this file, so it must
+# stay a literal assignment.
+__version__ = "0.1.0"
 
-from uwmanip_gym.disturbances import PROFILES, DisturbanceConfig
-from uwmanip_gym.model import ArmModel
-from uwmanip_gym.observation import ObsLayout, unpack_obs
-from uwmanip_gym.params import ArmParams
-from uwmanip_gym.tasks import PAPER_POSITIONING, PathTask, SetpointTask, paper_path
+from uwmanip_gym._numba_cache import ensure_numba_cache  # noqa: E402  (imports no numba-decorated module)
+
+ensure_numba_cache()                         # before any module below decorates a kernel
+
+from uwmanip_gym._kernel_stamp import install as _install_kernel_stamp  # noqa: E402
+
+_install_kernel_stamp()                      # a change to any kernel source recompiles every kernel
+
+from gymnasium.envs.registration import register  # noqa: E402
+
+from uwmanip_gym.disturbances import PROFILES, DisturbanceConfig  # noqa: E402
+from uwmanip_gym.model import ArmModel  # noqa: E402
+from uwmanip_gym.observation import ObsLayout, unpack_obs  # noqa: E402
+from uwmanip_gym.params import ArmParams  # noqa: E402
+from uwmanip_gym.tasks import PAPER_POSITIONING, PathTask, SetpointTask, paper_path  # noqa: E402
 
 __all__ = ["ENV_IDS", "PAPER_POSITIONING", "PROFILES", "ArmModel", "ArmParams", "DisturbanceConfig", "ObsLayout",
            "PathTask", "SetpointTask", "paper_path", "unpack_obs"]
-__version__ = "0.1.0"
 
 ENV_IDS = ("UWManip-Position-v0", "UWManip-Track-v0")
 
-for _id, _task, _steps in (("UWManip-Position-v0", "position", 500), ("UWManip-Track-v0", "track", 700)):
+# No max_episode_steps (no TimeLimit): an env truncates its episodes when its task's duration has elapsed,
+# round(duration / dt) steps (500 and 700 at the default dt), which it reports as env.spec.max_episode_steps.
+for _id, _task in (("UWManip-Position-v0", "position"), ("UWManip-Track-v0", "track")):
     register(id=_id, entry_point="uwmanip_gym.envs:UWManipEnv",
-             vector_entry_point="uwmanip_gym.envs:UWManipVectorEnv", kwargs={"task": _task},
-             max_episode_steps=_steps)
+             vector_entry_point="uwmanip_gym.envs:UWManipVectorEnv", kwargs={"task": _task})

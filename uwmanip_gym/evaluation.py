@@ -18,11 +18,13 @@ from typing import Any, Callable, Iterable, Mapping
 import gymnasium as gym
 import numpy as np
 
-__all__ = ["METRICS", "EpisodeResult", "Evaluation", "confidence_interval", "episode_metrics", "evaluate",
-           "run_episode"]
+from uwmanip_gym.rollout import TRACE_KEYS, is_batched, run_batch, run_episode
+
+__all__ = ["DEFAULT_BATCH_SIZE", "METRICS", "TRACE_KEYS", "EpisodeResult", "Evaluation", "confidence_interval",
+           "episode_metrics", "evaluate", "run_episode"]
 
 SETTLE_BAND = 0.02        # [rad]: settled once max_j |e_j| stays below this until the end
-TRACE_KEYS = ("q", "qd", "q_ref", "ee_pos", "ee_ref", "tau", "tau_dis", "current")
+DEFAULT_BATCH_SIZE = 256  # episodes run together in one vector env (bounds the memory of the traces in flight)
 
 # name: (unit, description)
 METRICS: dict[str, tuple[str, str]] = {
@@ -38,6 +40,7 @@ METRICS: dict[str, tuple[str, str]] = {
     "torque_fluctuation": ("N m", "mean |tau_k - tau_(k-1)| per joint and step"),
     "saturation_ratio": ("-", "fraction of joint-steps at the torque limit"),
     "observer_error": ("N m", "RMS error of the policy's disturbance estimate against info['tau_dis']"),
+    "solver_failures": ("-", "steps whose action was the fallback after the policy's solver failed (NMPC)"),
     "return": ("-", "sum of rewards"),
     "diverged": ("-", "1 if the episode terminated on divergence"),
 }
@@ -50,41 +53,6 @@ def _as_policy(policy, env):
     if callable(policy):
         return policy(env)
     raise TypeError(f"a policy needs a predict() method or must be a factory env -> policy, got {policy!r}")
-
-
-def run_episode(env: gym.Env, policy, seed: int, keep_trace: bool = True) -> dict[str, np.ndarray]:
-    """Run one episode; return the trace of the ground truth (one row per time, reset included)."""
-    obs, info = env.reset(seed=seed)
-    if hasattr(policy, "reset"):
-        policy.reset()
-    rows = {k: [info[k]] for k in TRACE_KEYS}
-    t = [info["t"]]
-    rewards, estimates = [], []
-    has_estimate = hasattr(policy, "disturbance_estimate")
-    state, start = None, np.ones(1, dtype=bool)
-    diverged = False
-    while True:
-        action, state = policy.predict(obs, state=state, episode_start=start, deterministic=True)
-        start = np.zeros(1, dtype=bool)
-        if has_estimate:
-            estimates.append(np.asarray(policy.disturbance_estimate).reshape(3))
-        obs, reward, terminated, truncated, info = env.step(action)
-        rewards.append(reward)
-        for k in TRACE_KEYS:
-            rows[k].append(info[k])
-        t.append(info["t"])
-        if terminated or truncated:
-            diverged = bool(info.get("diverged", False))
-            break
-    trace = {k: np.array(v) for k, v in rows.items()}
-    trace["t"] = np.array(t)
-    trace["reward"] = np.array(rewards)
-    trace["diverged"] = np.array(diverged)
-    trace["torque_limits"] = np.asarray(env.unwrapped.torque_limits, dtype=float)
-    trace["setpoint"] = np.array(getattr(env.unwrapped, "task_kind", "track") == "position")
-    if has_estimate:
-        trace["estimate"] = np.array(estimates)      # estimate at time k, against tau_dis at time k
-    return trace
 
 
 def episode_metrics(trace: Mapping[str, np.ndarray]) -> dict[str, float]:
@@ -114,6 +82,7 @@ def episode_metrics(trace: Mapping[str, np.ndarray]) -> dict[str, float]:
         "torque_fluctuation": float(np.mean(np.abs(np.diff(tau, axis=0)))) if len(tau) > 1 else 0.0,
         "saturation_ratio": float(np.mean(np.abs(tau) >= 0.999 * trace["torque_limits"])),
         "observer_error": math.nan,
+        "solver_failures": float(np.sum(trace["solver_failed"])) if "solver_failed" in trace else math.nan,
         "return": float(np.sum(trace["reward"])),
         "diverged": float(trace["diverged"]),
     }
@@ -233,8 +202,10 @@ class Evaluation:
         return "\n".join(lines)
 
     def to_csv(self, path: str | Path) -> None:
-        """Per-episode metrics, one row per episode."""
-        with open(path, "w", newline="") as f:
+        """Per-episode metrics, one row per episode (written atomically: an error leaves the old file)."""
+        from uwmanip_gym.atomic import atomic_open
+
+        with atomic_open(path, "w", newline="") as f:
             w = csv.writer(f)
             w.writerow(["env_id", "policy", "seed"] + list(METRICS))
             for e in self.episodes:
@@ -246,7 +217,9 @@ class Evaluation:
                 "summary": self.summary(),
                 "episodes": [{"env_id": e.env_id, "policy": e.policy, "seed": e.seed, **e.metrics}
                              for e in self.episodes], **extra}
-        Path(path).write_text(json.dumps(_finite_or_none(data), indent=1, default=_json_default, allow_nan=False))
+        from uwmanip_gym.atomic import atomic_write_text
+
+        atomic_write_text(path, json.dumps(_finite_or_none(data), indent=1, default=_json_default, allow_nan=False))
 
 
 def _finite_or_none(x):
@@ -277,42 +250,115 @@ def _fmt(x: float) -> str:
 
 
 def evaluate(policies: Mapping[str, Any], env_ids: str | Iterable[str], seeds: Iterable[int],
-             env_kwargs: Mapping[str, Any] | None = None, keep_traces: bool = True,
-             progress: bool = True, make_env: Callable[..., gym.Env] | None = None) -> Evaluation:
+             env_kwargs: Mapping[str, Any] | None = None, keep_traces: bool | Iterable[int] = True,
+             progress: bool = True, make_env: Callable[..., gym.Env] | None = None,
+             batch_size: int | None = DEFAULT_BATCH_SIZE, batched: bool | None = None) -> Evaluation:
     """Run every policy on every env id and seed.
 
+    Episodes run in the native vector env, ``batch_size`` seeds at a time, with one call of the policy per step
+    on the whole batch, when the policy can take a batch (:func:`uwmanip_gym.rollout.is_batched`: the
+    controllers, the shipped agents, SB3 models); any other policy, and every policy when ``make_env`` is given
+    or ``batched=False``, runs episode by episode in the single env. Both paths give the same metrics (bit for
+    bit for the controllers: tests/test_rollout.py).
+
     Args:
-        policies: name -> policy (with ``predict``) or factory ``env -> policy``.
+        policies: name -> policy (with ``predict``) or factory ``env -> policy`` (called with a single env of
+            the env id, whose design data it may read).
         env_ids: one or several registered ids.
         seeds: the episodes' seeds; every policy meets exactly these episodes.
         env_kwargs: keyword arguments for ``gym.make`` (e.g. ``disturbance="rough"``).
-        keep_traces: keep the time series (for figures).
-        progress: show a progress bar.
-        make_env: replaces ``gym.make`` (same signature).
+        keep_traces: keep the time series (for figures): True for every episode, False for none, or the seeds
+            whose episodes keep them (memory then stays flat in the number of seeds).
+        progress: show a progress bar (over env-steps, per policy and env id).
+        make_env: replaces ``gym.make`` (same signature); its envs run episode by episode.
+        batch_size: at most this many episodes at once (None: all seeds in one batch).
+        batched: None to decide per policy, False to run every episode in the single env (the reference path).
     """
     env_ids = [env_ids] if isinstance(env_ids, str) else list(env_ids)
-    seeds = [int(s) for s in seeds]
+    seeds = [_seed(s) for s in seeds]
+    if len(set(seeds)) != len(seeds):
+        raise ValueError(f"seeds must be distinct, got {seeds}")
+    if batch_size is not None and not (isinstance(batch_size, (int, np.integer)) and not isinstance(batch_size, bool)
+                                       and batch_size >= 1):
+        raise ValueError(f"batch_size must be None or an integer >= 1, got {batch_size!r}")
+    if batched not in (None, False, True):
+        raise ValueError(f"batched must be None, True or False, got {batched!r}")
+    if isinstance(keep_traces, bool):
+        keep = set(seeds) if keep_traces else set()
+    else:
+        keep = {_seed(s) for s in keep_traces}
     make = make_env or gym.make
     kwargs = dict(env_kwargs or {})
+    chunk = len(seeds) if batch_size is None else int(batch_size)
     episodes: list[EpisodeResult] = []
-    total = len(env_ids) * len(policies) * len(seeds)
-    bar = _progress(total, progress)
+    bar = _progress(progress)
     for env_id in env_ids:
         for name, spec in policies.items():
-            env = make(env_id, **kwargs)
-            policy = _as_policy(spec, env)
-            for seed in seeds:
-                trace = run_episode(env, policy, seed)
-                episodes.append(EpisodeResult(name, env_id, seed, episode_metrics(trace),
-                                              trace if keep_traces else None))
-                bar.set_postfix_str(f"{env_id} {name}", refresh=False)
-                bar.update(1)
-            env.close()
+            design = make(env_id, **kwargs)
+            policy = _as_policy(spec, design)
+            steps = _episode_steps(design)
+            bar.reset(total=len(seeds) * steps)
+            bar.set_description(f"{env_id} {name}")
+            use_batch = (batched is not False and make_env is None and is_batched(policy)) or batched is True
+            if use_batch and make_env is not None:
+                raise ValueError("batched=True needs the registered vector env: make_env runs episode by episode")
+            if use_batch:
+                for lo in range(0, len(seeds), chunk):
+                    part = seeds[lo:lo + chunk]
+                    venv = gym.make_vec(env_id, num_envs=len(part), vectorization_mode="vector_entry_point",
+                                        **kwargs)
+                    counter = _StepCounter(bar, len(part), steps)
+                    traces = run_batch(venv, policy, part, on_step=counter)
+                    counter.finish()
+                    venv.close()
+                    for seed, trace in zip(part, traces):
+                        episodes.append(EpisodeResult(name, env_id, seed, episode_metrics(trace),
+                                                      trace if seed in keep else None))
+            else:
+                for seed in seeds:
+                    trace = run_episode(design, policy, seed)
+                    episodes.append(EpisodeResult(name, env_id, seed, episode_metrics(trace),
+                                                  trace if seed in keep else None))
+                    bar.update(steps)
+            design.close()
     bar.close()
     return Evaluation(episodes)
 
 
-def _progress(total: int, enabled: bool):
+def _episode_steps(env) -> int:
+    """Steps of a full episode (for the progress bar): the TimeLimit's, else the env's own, else 1."""
+    for owner in (getattr(env, "spec", None), env.unwrapped):
+        steps = getattr(owner, "max_episode_steps", None)
+        if isinstance(steps, (int, np.integer)) and steps > 0:
+            return int(steps)
+    return 1
+
+
+def _seed(s) -> int:
+    """A seed as an int: a non-negative integer (numpy integers included); anything else is refused."""
+    if isinstance(s, (bool, np.bool_)) or not isinstance(s, (int, np.integer)) or s < 0:
+        raise ValueError(f"seeds must be non-negative integers, got {s!r}")
+    return int(s)
+
+
+class _StepCounter:
+    """Advances a progress bar by the env-steps of a batch as they happen (a row that ends early counts in full
+    at the end, so the bar's total is exact)."""
+
+    def __init__(self, bar, n: int, steps: int):
+        self.bar, self.total, self.running, self.counted = bar, n * steps, n, 0
+
+    def __call__(self, running: int) -> None:
+        self.bar.update(self.running)
+        self.counted += self.running
+        self.running = running
+
+    def finish(self) -> None:
+        if self.total > self.counted:
+            self.bar.update(self.total - self.counted)
+
+
+def _progress(enabled: bool):
     from tqdm import tqdm
 
-    return tqdm(total=total, desc="episodes", unit="ep", disable=not enabled)
+    return tqdm(total=0, unit="step", unit_scale=True, disable=not enabled)

@@ -6,12 +6,20 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from uwmanip_gym.layouts import OBS_ENCODER, OBS_FULL, field_slice
+from uwmanip_gym.validation import check_flag
+
 __all__ = ["ObsLayout", "unpack_obs"]
+
+# encoder_only -> field -> slice of the float32 observation (from the layouts, computed once)
+_SLICES = {flag: {name: field_slice(dtype, name, 4) for name in dtype.names}
+           for flag, dtype in ((False, OBS_FULL), (True, OBS_ENCODER))}
 
 
 @dataclass(frozen=True)
 class ObsLayout:
-    """Layout of the flat float32 observation.
+    """Layout of the flat float32 observation (the record :data:`~uwmanip_gym.layouts.OBS_FULL`, or
+    :data:`~uwmanip_gym.layouts.OBS_ENCODER` when ``encoder_only``, that the kernel writes).
 
     Fields, in order: ``q`` measured joint angles [rad], ``qd`` measured joint rates [rad/s] (absent when
     ``encoder_only``, the paper's assumption that only positions are measured), then the reference ``q_ref``
@@ -20,22 +28,28 @@ class ObsLayout:
 
     encoder_only: bool = False
 
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "encoder_only", check_flag("encoder_only", self.encoder_only))
+
+    @property
+    def dtype(self) -> np.dtype:
+        """The observation's record layout."""
+        return OBS_ENCODER if self.encoder_only else OBS_FULL
+
     @property
     def fields(self) -> tuple[str, ...]:
-        base = ("q",) if self.encoder_only else ("q", "qd")
-        return base + ("q_ref", "qd_ref", "qdd_ref")
+        return self.dtype.names
 
     @property
     def size(self) -> int:
-        return 3 * len(self.fields)
+        return self.dtype.itemsize // 4
 
     def slice(self, name: str) -> slice:
         """The slice of field ``name`` in the last axis of an observation."""
         try:
-            i = self.fields.index(name)
-        except ValueError:
+            return _SLICES[self.encoder_only][name]
+        except KeyError:
             raise KeyError(f"observation has no field {name!r}; fields are {self.fields}") from None
-        return slice(3 * i, 3 * i + 3)
 
     def unpack(self, obs) -> dict[str, np.ndarray]:
         """Split an observation (shape (size,) or (N, size)) into its fields (float64 copies)."""

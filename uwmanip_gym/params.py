@@ -10,16 +10,32 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields
 
-import numpy as np
+from uwmanip_gym.validation import check_real, check_reals
 
 __all__ = ["ArmParams"]
 
 
-def _as_triple(name: str, value) -> tuple[float, float, float]:
-    arr = np.asarray(value, dtype=float)
-    if arr.shape != (3,):
-        raise ValueError(f"ArmParams.{name} must have 3 entries (column, link 2, link 3), got shape {arr.shape}")
-    return tuple(float(v) for v in arr)
+# Admissible ranges (SI units): generous for any arm, and narrow enough that no coefficient of the model
+# overflows. A field not listed here has none (all are listed).
+BOUNDS: dict[str, tuple[float, float, bool]] = {      # name: (low, high, low excluded)
+    "lengths": (0.0, 10.0, True),
+    "radii": (0.0, 1.0, True),
+    "density": (0.0, 1e5, True),
+    "payload_mass": (0.0, 1e4, False),
+    "fluid_density": (0.0, 1e5, False),
+    "gravity": (0.0, 100.0, False),
+    "added_mass_coefficient": (0.0, 10.0, False),
+    "drag_coefficient": (0.0, 100.0, False),
+    "skin_friction_coefficient": (0.0, 100.0, False),
+    "linear_damping": (0.0, 1e3, False),
+    "torque_limits": (0.0, 1e5, True),
+    "coulomb_friction": (0.0, 1e4, False),
+    "viscous_friction": (0.0, 1e4, False),
+    "payload_volume": (0.0, 10.0, False),
+    "drag_factors": (0.0, 10.0, False),
+}
+TRIPLES = ("lengths", "radii", "torque_limits", "coulomb_friction", "viscous_friction")
+PAIRS = ("drag_factors",)
 
 
 @dataclass(frozen=True)
@@ -27,8 +43,9 @@ class ArmParams:
     """Parameters of the 3-DOF underwater arm (SI units).
 
     Link 1 is the vertical column (joint 1, yaw), links 2 and 3 the two pitch links. Every link is a uniform solid
-    cylinder of the given length and radius; the payload is a point mass at the tip (no volume, so no buoyancy,
-    added mass or drag of its own).
+    cylinder of the given length and radius; the payload is a point mass at the tip whose volume gives it buoyancy
+    (no added mass or drag of its own). The defaults are the paper's arm; the fields after ``torque_limits`` are
+    off by default (docs/model.md, section 12).
 
     Attributes:
         lengths: (d1, L2, L3) [m]: column height and the two link lengths (Table I of the paper).
@@ -44,6 +61,17 @@ class ArmParams:
         linear_damping: linear (low-speed, laminar) damping per unit length and unit fluid density [m^2/s]: the
             force per unit length is fluid_density * linear_damping * v_rel.
         torque_limits: actuator torque limits of the three joints [N m]; the action in [-1, 1] is scaled by them.
+        coulomb_friction: Coulomb (dry) friction torque of each joint's bearings and seals [N m]; it also holds a
+            joint at rest while the net torque on it stays below this level (stiction at the Coulomb level).
+        viscous_friction: viscous friction coefficient of each joint [N m s/rad].
+        payload_volume: displaced volume of the payload [m^3]: its buoyancy fluid_density * gravity * volume acts
+            upwards at the tip.
+        drag_factors: multipliers of drag_coefficient on links 2 and 3 (1: infinitely long cylinders, the
+            strip-theory value; finite-length cylinders with a free end have less drag, see
+            :func:`uwmanip_gym.model.finite_length_drag_factors`).
+
+    Every field is a real number (numpy scalars accepted, bools not: TypeError) within its range in
+    :data:`BOUNDS` (ValueError outside it).
     """
 
     lengths: tuple[float, float, float] = (0.5, 0.4, 0.3)
@@ -57,26 +85,23 @@ class ArmParams:
     skin_friction_coefficient: float = 0.01
     linear_damping: float = 1e-3
     torque_limits: tuple[float, float, float] = (20.0, 40.0, 10.0)
+    coulomb_friction: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    viscous_friction: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    payload_volume: float = 0.0
+    drag_factors: tuple[float, float] = (1.0, 1.0)
 
     def __post_init__(self) -> None:
-        for name in ("lengths", "radii", "torque_limits"):
-            object.__setattr__(self, name, _as_triple(name, getattr(self, name)))
         for f in fields(self):
+            lo, hi, lo_open = BOUNDS[f.name]
+            name = f"ArmParams.{f.name}"
             value = getattr(self, f.name)
-            values = value if isinstance(value, tuple) else (value,)
-            for v in values:
-                if not isinstance(v, (int, float)) or not math.isfinite(v):
-                    raise ValueError(f"ArmParams.{f.name} must be finite numbers, got {value!r}")
-        if min(self.lengths) <= 0 or min(self.radii) <= 0:
-            raise ValueError(f"ArmParams lengths and radii must be positive, got {self.lengths}, {self.radii}")
-        if self.density <= 0:
-            raise ValueError(f"ArmParams.density must be positive, got {self.density}")
-        if min(self.torque_limits) <= 0:
-            raise ValueError(f"ArmParams.torque_limits must be positive, got {self.torque_limits}")
-        for name in ("payload_mass", "fluid_density", "gravity", "added_mass_coefficient", "drag_coefficient",
-                     "skin_friction_coefficient", "linear_damping"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"ArmParams.{name} must be >= 0, got {getattr(self, name)}")
+            if f.name in TRIPLES:
+                checked = check_reals(name, value, 3, lo, hi, lo_open=lo_open)
+            elif f.name in PAIRS:
+                checked = check_reals(name, value, 2, lo, hi, lo_open=lo_open)
+            else:
+                checked = check_real(name, value, lo, hi, lo_open=lo_open)
+            object.__setattr__(self, f.name, checked)
 
     @property
     def volumes(self) -> tuple[float, float, float]:
@@ -87,6 +112,11 @@ class ArmParams:
     def masses(self) -> tuple[float, float, float]:
         """Mass of each link in air [kg]."""
         return tuple(self.density * v for v in self.volumes)
+
+    @property
+    def has_friction(self) -> bool:
+        """Whether any joint has Coulomb or viscous friction."""
+        return any(self.coulomb_friction) or any(self.viscous_friction)
 
     @property
     def reach(self) -> float:

@@ -34,8 +34,13 @@ def _finish(plt, fig, path, title: str):
     fig.suptitle(title)
     fig.tight_layout()
     if path is not None:
-        fig.savefig(path, dpi=120)
-        plt.close(fig)
+        from uwmanip_gym.atomic import atomic_open
+
+        try:
+            with atomic_open(path, "wb") as f:     # a failed or interrupted save leaves the old figure
+                fig.savefig(f, dpi=120, format=Path(path).suffix[1:] or None)
+        finally:
+            plt.close(fig)
     return fig
 
 
@@ -68,7 +73,7 @@ def plot_joint_errors(ev: Evaluation, env_id: str, path: str | Path | None = Non
     for ax in axes:
         ax.axhline(0.0, color="k", lw=0.5)
     axes[0].legend(loc="upper right")
-    n_seeds = len({e.seed for e in ev.select(env_id=env_id)})
+    n_seeds = len({e.seed for e in ev.select(env_id=env_id) if e.trace is not None})
     return _finish(plt, fig, path, title or f"{env_id}: joint errors (median and 10-90% band over {n_seeds} seeds)")
 
 

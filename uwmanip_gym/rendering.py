@@ -40,7 +40,8 @@ class ArmRenderer:
             self._plt = None
             self.fig = Figure(figsize=figsize, dpi=dpi)
             FigureCanvasAgg(self.fig)
-        self.ax = self.fig.add_subplot(projection="3d")
+        # draw in the order of zorder, not of depth: the tip's trace and the reference stay visible over the links
+        self.ax = self.fig.add_subplot(projection="3d", computed_zorder=False)
 
     def _joints(self, q: np.ndarray) -> np.ndarray:
         d1, L2, _ = self.model.params.lengths
@@ -58,17 +59,18 @@ class ArmRenderer:
         ax.set_xlabel("x [m]")
         ax.set_ylabel("y [m]")
         ax.set_zlabel("z [m]")
+        pts = self._joints(np.asarray(q))
+        ax.plot(pts[:2, 0], pts[:2, 1], pts[:2, 2], color="0.4", lw=8, solid_capstyle="round", zorder=1)
+        ax.plot(pts[1:, 0], pts[1:, 1], pts[1:, 2], color="tab:blue", lw=5, marker="o", solid_capstyle="round",
+                zorder=1)
         if isinstance(task, PathTask):
             ref = task.position(np.linspace(0.0, task.duration, 200))
-            ax.plot(ref[:, 0], ref[:, 1], ref[:, 2], "k--", lw=1.0, label="reference")
+            ax.plot(ref[:, 0], ref[:, 1], ref[:, 2], "k--", lw=1.0, label="reference", zorder=2)
         else:
             goal = self.model.fk(np.array(task.qf))
-            ax.scatter(*goal, color="k", marker="x", s=60, label="goal")
+            ax.scatter(*goal, color="k", marker="x", s=60, label="goal", zorder=2)
         if len(trace) > 1:
-            ax.plot(trace[:, 0], trace[:, 1], trace[:, 2], color="tab:red", lw=1.5, label="tip")
-        pts = self._joints(np.asarray(q))
-        ax.plot(pts[:2, 0], pts[:2, 1], pts[:2, 2], color="0.4", lw=8, solid_capstyle="round")
-        ax.plot(pts[1:, 0], pts[1:, 1], pts[1:, 2], color="tab:blue", lw=5, marker="o", solid_capstyle="round")
+            ax.plot(trace[:, 0], trace[:, 1], trace[:, 2], color="tab:red", lw=1.5, label="tip", zorder=3)
         ax.set_title(f"t = {t:.2f} s")
         ax.legend(loc="upper left", fontsize=8)
         self.fig.canvas.draw()

@@ -13,19 +13,31 @@ from dataclasses import dataclass
 import numpy as np
 
 from uwmanip_gym import _kernels as K
+from uwmanip_gym.layouts import TASK, TASK_PATH, TASK_SETPOINT, new_buffer
 from uwmanip_gym.model import ELBOW_BRANCHES, ArmModel
+from uwmanip_gym.validation import check_choice, check_flag, check_int, check_real, check_reals
 
 __all__ = ["PAPER_POSITIONING", "PATH_READINGS", "PathTask", "SetpointTask", "paper_path", "random_path",
            "random_setpoint"]
 
 PATH_READINGS = ("shoulder", "literal")
+MAX_DURATION = 1e4           # longest task [s]
+MAX_JOINT_TARGET = 100.0     # largest |q0|, |qf| of a set-point task [rad] (the state diverges beyond 1000 rad)
+MAX_PATH_SIZE = 10.0         # largest |component| of a path's centre and axes [m]
+MAX_OMEGA = 10.0             # largest |omega| of a path [rad/s]
+# A path's reference must stay this far from the arm's singularities (where the joint rates of a tip motion are
+# unbounded) and its joint rates and accelerations below REFERENCE_LIMIT, so that the observation stays finite and
+# inside its space (whose bound is ten times larger). The stretched-out shell is K.REACH_MARGIN inside the reach.
+AXIS_MARGIN = 0.01           # distance of the tip from joint 1's axis [m]
+INNER_MARGIN = 0.01          # distance outside the inner reach |L2 - L3| [m]
+REFERENCE_LIMIT = 1e3        # bound of |q_d|, |qd_d|, |qdd_d| [rad, rad/s, rad/s^2]
+SAMPLE_SPACING = 1e-3        # distance between the checked points of a path [m]
+MAX_SAMPLES = 200_000
+_CHECKED: set = set()        # (PathTask, ArmParams) pairs that passed check_reference (both are frozen)
 
 
-def _triple(name: str, v) -> tuple[float, float, float]:
-    arr = np.asarray(v, dtype=float)
-    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be 3 finite numbers, got {v!r}")
-    return tuple(float(x) for x in arr)
+def _triple(name: str, v, bound: float) -> tuple[float, float, float]:
+    return check_reals(name, v, 3, -bound, bound)
 
 
 @dataclass(frozen=True)
@@ -37,14 +49,18 @@ class SetpointTask:
     duration: float = 5.0
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "q0", _triple("q0", self.q0))
-        object.__setattr__(self, "qf", _triple("qf", self.qf))
+        object.__setattr__(self, "q0", _triple("SetpointTask.q0", self.q0, MAX_JOINT_TARGET))
+        object.__setattr__(self, "qf", _triple("SetpointTask.qf", self.qf, MAX_JOINT_TARGET))
+        object.__setattr__(self, "duration", check_real("SetpointTask.duration", self.duration, 0.0, MAX_DURATION,
+                                                        lo_open=True))
 
     def vector(self, model: ArmModel) -> np.ndarray:
-        v = np.zeros(K.N_TASK)
-        v[K.T_KIND] = 0.0
-        v[K.T_QF:K.T_QF + 3] = self.qf
-        return v
+        """The task as the float64 buffer of a :data:`~uwmanip_gym.layouts.TASK` record (the kernels' form)."""
+        buf = new_buffer(TASK)
+        v = buf.view(TASK)[0]
+        v["kind"] = TASK_SETPOINT
+        v["qf"] = self.qf
+        return buf
 
     def initial_q(self, model: ArmModel) -> np.ndarray:
         return np.array(self.q0)
@@ -66,11 +82,13 @@ class PathTask:
 
     def __post_init__(self) -> None:
         for name in ("center", "axis_sin", "axis_cos"):
-            object.__setattr__(self, name, _triple(name, getattr(self, name)))
-        if self.elbow not in ELBOW_BRANCHES:
-            raise ValueError(f"elbow must be one of {sorted(ELBOW_BRANCHES)}, got {self.elbow!r}")
-        if not (math.isfinite(self.omega) and math.isfinite(self.phase)):
-            raise ValueError("omega and phase must be finite")
+            object.__setattr__(self, name, _triple(f"PathTask.{name}", getattr(self, name), MAX_PATH_SIZE))
+        object.__setattr__(self, "omega", check_real("PathTask.omega", self.omega, -MAX_OMEGA, MAX_OMEGA))
+        object.__setattr__(self, "phase", check_real("PathTask.phase", self.phase))
+        check_choice("PathTask.elbow", self.elbow, sorted(ELBOW_BRANCHES))
+        object.__setattr__(self, "clip", check_flag("PathTask.clip", self.clip))
+        object.__setattr__(self, "duration", check_real("PathTask.duration", self.duration, 0.0, MAX_DURATION,
+                                                        lo_open=True))
 
     def position(self, t) -> np.ndarray:
         """Desired tip position(s) at time(s) t, shape (..., 3) [m]."""
@@ -78,25 +96,80 @@ class PathTask:
         return np.asarray(self.center) + np.sin(ph) * self.axis_sin + np.cos(ph) * self.axis_cos
 
     def vector(self, model: ArmModel) -> np.ndarray:
-        v = np.zeros(K.N_TASK)
-        v[K.T_KIND] = 1.0
-        v[K.T_C:K.T_C + 3] = self.center
-        v[K.T_A:K.T_A + 3] = self.axis_sin
-        v[K.T_B:K.T_B + 3] = self.axis_cos
-        v[K.T_OMEGA] = self.omega
-        v[K.T_PHASE] = self.phase
-        v[K.T_ELBOW] = ELBOW_BRANCHES[self.elbow]
-        v[K.T_CLIP] = float(self.clip)
-        v[K.T_AZ] = math.atan2(self.center[1], self.center[0])
+        """The task as the float64 buffer of a :data:`~uwmanip_gym.layouts.TASK` record (the kernels' form)."""
+        buf = new_buffer(TASK)
+        v = buf.view(TASK)[0]
+        v["kind"] = TASK_PATH
+        v["center"] = self.center
+        v["axis_sin"] = self.axis_sin
+        v["axis_cos"] = self.axis_cos
+        v["omega"] = self.omega
+        v["phase"] = self.phase
+        v["elbow"] = ELBOW_BRANCHES[self.elbow]
+        v["clip"] = self.clip
+        v["azimuth"] = math.atan2(self.center[1], self.center[0])
         if not self.clip:
             # fail at construction, not mid-episode, when the path leaves the workspace
             model.ik(self.position(np.linspace(0.0, self.duration, 64)), self.elbow)
-        return v
+        return buf
 
     def initial_q(self, model: ArmModel) -> np.ndarray:
-        ref = np.empty(9)
-        K.reference(model.coefficients, self.vector(model), 0.0, ref, np.empty(3))
-        return ref[:3]
+        q_ref = np.empty(3)
+        K.flat_reference(model.coefficients, self.vector(model), 0.0, q_ref, np.empty(3), np.empty(3), np.empty(3))
+        return q_ref
+
+    def check_reference(self, model: ArmModel) -> None:
+        """Raise ValueError unless the reference stays away from the arm's singularities and bounded.
+
+        The tip (after projection when ``clip``) must keep AXIS_MARGIN from joint 1's axis and INNER_MARGIN
+        outside the inner reach, and without ``clip`` stay inside the stretched-out shell; then the joint
+        reference is smooth, and its samples must stay below REFERENCE_LIMIT. The points are checked
+        SAMPLE_SPACING apart (further for huge paths: at most MAX_SAMPLES points), and the distances allow for
+        the largest motion between two of them. The reference is periodic, so one period covers a longer task.
+        The env runs this when it is made (once per task and arm in a process: the result is kept).
+        """
+        if (self, model.params) in _CHECKED:
+            return
+        d1, L2, L3 = model.params.lengths
+        shell = (L2 + L3) * (1.0 - K.REACH_MARGIN)
+        size = float(np.linalg.norm(self.axis_sin) + np.linalg.norm(self.axis_cos))   # bounds |dp/dphase|
+        span = min(abs(self.omega) * self.duration, 2.0 * math.pi)                   # phase swept
+        n = int(min(max(math.ceil(size * span / SAMPLE_SPACING) + 1, 256), MAX_SAMPLES))
+        s = self.phase + math.copysign(1.0, self.omega) * np.linspace(0.0, span, n)
+        p = np.asarray(self.center) + np.sin(s)[:, None] * self.axis_sin + np.cos(s)[:, None] * self.axis_cos
+        rel = p - np.array([0.0, 0.0, d1])
+        dist = np.linalg.norm(rel, axis=1)
+        if self.clip:                                   # the kernel projects these points onto the shell
+            far = dist > shell
+            rel[far] *= (shell / dist[far])[:, None]
+            dist = np.minimum(dist, shell)
+        slack = 0.5 * size * span / (n - 1)             # largest change of a distance between two samples
+        t = (s - self.phase) / self.omega if self.omega != 0.0 else np.zeros(n)
+        horiz = np.hypot(rel[:, 0], rel[:, 1])
+        checks = (
+            (horiz - slack < AXIS_MARGIN, f"comes within {AXIS_MARGIN} m of joint 1's axis"),
+            (dist - slack < abs(L2 - L3) + INNER_MARGIN, f"comes within {INNER_MARGIN} m of the inner reach "
+                                                         f"{abs(L2 - L3):g} m"),
+            ((dist + slack > shell) & (not self.clip), f"comes within {K.REACH_MARGIN:g} of the full reach "
+                                                         f"{L2 + L3:g} m (pass clip=True to project it)"),
+        )
+        for bad, what in checks:
+            if bad.any():
+                raise ValueError(f"the path {self} {what} at t = {t[np.argmax(bad)]:.4g} s, where the joint "
+                                 f"reference is singular")
+        vector, coef = self.vector(model), model.coefficients
+        ref, ee = np.empty((3, 3)), np.empty(3)
+        worst = 0.0
+        for tk in t[:: max(1, n // 4096)]:
+            K.flat_reference(coef, vector, float(tk), ref[0], ref[1], ref[2], ee)
+            worst = max(worst, float(np.max(np.abs(ref))))
+            if not worst <= REFERENCE_LIMIT:             # also catches NaN
+                raise ValueError(f"the path {self} needs joint rates or accelerations beyond {REFERENCE_LIMIT:g} "
+                                 f"(rad/s, rad/s^2) at t = {tk:.4g} s: make it slower or keep it away from the "
+                                 f"arm's singularities")
+        if len(_CHECKED) >= 1024:
+            _CHECKED.clear()
+        _CHECKED.add((self, model.params))
 
 
 PAPER_POSITIONING = SetpointTask(q0=(0.5, -0.8, 1.8), qf=(math.pi / 2, math.pi / 6, math.pi / 4), duration=5.0)
@@ -112,8 +185,7 @@ def paper_path(reading: str = "shoulder", d1: float = 0.5) -> PathTask:
             reference is clipped until t = 2.46 s), where the arm is almost stretched out (q3 = 0.09 rad).
         d1: column height [m].
     """
-    if reading not in PATH_READINGS:
-        raise ValueError(f"path must be one of {PATH_READINGS}, got {reading!r}")
+    check_choice("path", reading, PATH_READINGS)
     z0 = 0.1 + (d1 if reading == "shoulder" else 0.0)
     return PathTask(center=(0.3, 0.3, z0), axis_sin=(0.2, 0.0, 0.2), axis_cos=(0.0, 0.2, 0.0), omega=0.1,
                     clip=reading == "literal", duration=7.0)
@@ -135,6 +207,7 @@ def random_path(rng: np.random.Generator, model: ArmModel, duration: float = 7.0
     """An ellipse of random centre, size, orientation and speed whose whole loop stays in the workspace with a
     margin: 0.05 m inside the outer reach (so q3 stays away from the stretched-out singularity), 0.08 m outside
     the inner reach, 0.1 m from the joint-1 axis, and within 120 degrees of the centre's azimuth."""
+    check_int("max_tries", max_tries, 1, 10 ** 6)
     d1, L2, L3 = model.params.lengths
     outer = L2 + L3 - 0.05
     inner = abs(L2 - L3) + 0.08

@@ -2,26 +2,46 @@
 
 from __future__ import annotations
 
+import copy
 import math
+from collections import deque
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
+from gymnasium.error import ResetNeeded
 
 from uwmanip_gym import _env_kernel as E
-from uwmanip_gym import _kernels as K
-from uwmanip_gym.disturbances import DisturbanceConfig, draw_episode, resolve_disturbance
-from uwmanip_gym.model import ArmModel, coefficients
+from uwmanip_gym.disturbances import BOUNDS as DISTURBANCE_BOUNDS
+from uwmanip_gym.disturbances import DisturbanceConfig, check_plant_range, resolve_disturbance
+from uwmanip_gym.episode import Episode, episode_spec, new_episode
+from uwmanip_gym.layouts import INFO_SCALARS, INFO_VECTORS, STEP_RECORD, field_slice, words
+from uwmanip_gym.model import ArmModel
 from uwmanip_gym.observation import ObsLayout
 from uwmanip_gym.params import ArmParams
-from uwmanip_gym.tasks import (PAPER_POSITIONING, PATH_READINGS, PathTask, SetpointTask, paper_path, random_path,
-                               random_setpoint)
+from uwmanip_gym.tasks import (MAX_JOINT_TARGET, PAPER_POSITIONING, PATH_READINGS, REFERENCE_LIMIT, PathTask,
+                               SetpointTask, paper_path)
+from uwmanip_gym.validation import (check_choice, check_flag, check_int, check_no_options, check_real, check_reals,
+                                    check_seed)
 
 __all__ = ["UWManipEnv"]
 
 TASK_NAMES = ("position", "track")
-OBS_BOUND = 1e4           # bound of the observation box (the state is kept far inside it)
+DT_RANGE = (1e-4, 1.0)            # control period [s]
+MAX_SUBSTEPS = 1000               # RK4 steps per control period
+MAX_JOINT_SPEED = 1e3             # largest admissible max_joint_speed [rad/s]
+MAX_REWARD_WEIGHT = 1e6
+MAX_EPISODE_STEPS = 10 ** 7       # longest episode (task duration / dt) [steps]
+TRACE_POINTS = 1000               # tip points kept for rendering (the whole episode, thinned)
+OBS_BOUND = 1e4                   # bound of the observation box
+# Every observation is inside the box: |q| <= E.Q_MAX and |qd| <= max_joint_speed (else the step diverges and is
+# not applied), sensor noise is at most NORMAL_MAX of its std (counter_normal_pair's largest normal, from its
+# smallest uniform 2^-54), the reference is bounded by the task checks (tests/test_contracts.py checks the sum).
+NORMAL_MAX = math.sqrt(-2.0 * math.log(2.0 ** -54))
+LARGEST_OBSERVATION = max(E.Q_MAX + NORMAL_MAX * DISTURBANCE_BOUNDS["q_noise_std"][1],
+                          MAX_JOINT_SPEED + NORMAL_MAX * DISTURBANCE_BOUNDS["qd_noise_std"][1],
+                          REFERENCE_LIMIT, MAX_JOINT_TARGET)
 
 
 class UWManipEnv(gym.Env):
@@ -64,17 +84,25 @@ class UWManipEnv(gym.Env):
     ## Episode End
 
     Terminated only on divergence (a non-finite state, |qd| > ``max_joint_speed`` or |q| > 1000 rad; the step
-    is then not applied and ``info["diverged"]`` is True). Truncated by the registered ``max_episode_steps``
-    (500 = 5 s for positioning, 700 = 7 s for tracking at the default dt; pass ``max_episode_steps`` to
-    ``gym.make`` as well when you change ``dt``).
+    is then not applied and ``info["diverged"]`` is True). Truncated when the task's duration has elapsed:
+    after ``env.unwrapped.max_episode_steps = round(task.duration / dt)`` steps (500 = 5 s for positioning, 700 =
+    7 s for tracking at the default dt, 350 for tracking at dt = 0.02), also reported as
+    ``env.spec.max_episode_steps``. ``gym.make(id, max_episode_steps=N)`` adds Gymnasium's TimeLimit, which ends
+    the episode sooner when N is smaller; no episode outlasts its task (the reference is checked up to its
+    duration only): for a longer one pass a task with a longer ``duration``. After the episode has ended,
+    ``step()`` raises ``gymnasium.error.ResetNeeded`` until ``reset()`` is called.
 
     ## Arguments
 
     ``gym.make("UWManip-Track-v0", **kwargs)`` with ``task`` ("position", "track", or a SetpointTask /
-    PathTask), ``params`` (ArmParams, the nominal arm), ``disturbance`` ("none", "paper", "rough" or a
-    DisturbanceConfig), ``dt`` (control period, 0.01 s), ``substeps`` (RK4 steps per period, 2), ``path``
-    ("shoulder" or "literal", see docs/tasks.md), ``randomize`` (random tasks for training), ``encoder_only``,
-    ``reward_weights``, ``max_joint_speed`` (50 rad/s), ``render_mode`` ("rgb_array" or "human").
+    PathTask), ``params`` (ArmParams, the nominal arm), ``disturbance`` ("none", "paper", "rough", "ocean" or a
+    DisturbanceConfig; "ocean" adds joint friction, rocks, vortex-induced lift, waves and finite-length drag,
+    docs/model.md section 12), ``dt`` (control period in [1e-4, 1] s, 0.01 s), ``substeps`` (RK4 steps per period,
+    1 to 1000, 2), ``path`` ("shoulder" or "literal", see docs/tasks.md), ``randomize`` (random tasks for
+    training), ``encoder_only``, ``reward_weights`` (3 numbers in [0, 1e6]), ``max_joint_speed`` (in (0, 1000]
+    rad/s, 50), ``render_mode`` ("rgb_array" or "human"). Flags must be bools and numbers real numbers (numpy
+    scalars included), else TypeError; a value out of range raises ValueError. ``reset`` takes a seed (None or
+    an integer >= 0) and no options.
 
     ## Info
 
@@ -87,7 +115,8 @@ class UWManipEnv(gym.Env):
 
     ## Version History
 
-    * v0: initial release.
+    * v0: initial release. Later additions that leave every v0 episode unchanged (tests/test_golden.py pins them):
+      the opt-in ocean physics (the "ocean" profile; ArmParams' joint friction, payload volume and drag factors).
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 25}
@@ -99,190 +128,157 @@ class UWManipEnv(gym.Env):
                  render_mode: str | None = None):
         params = ArmParams() if params is None else params
         if not isinstance(params, ArmParams):
-            raise ValueError(f"params must be an ArmParams, got {type(params).__name__}")
-        if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
-            raise ValueError(f"dt must be a finite number > 0 [s], got {dt!r}")
-        if not (isinstance(substeps, (int, np.integer)) and substeps >= 1):
-            raise ValueError(f"substeps must be an integer >= 1, got {substeps!r}")
-        weights = np.asarray(reward_weights, dtype=float)
-        if weights.shape != (3,) or not np.all(np.isfinite(weights)) or np.any(weights < 0):
-            raise ValueError(f"reward_weights must be 3 finite numbers >= 0, got {reward_weights!r}")
-        if not (math.isfinite(max_joint_speed) and max_joint_speed > 0):
-            raise ValueError(f"max_joint_speed must be > 0 [rad/s], got {max_joint_speed!r}")
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, "
-                             f"got {render_mode!r}")
+            raise TypeError(f"params must be None or an ArmParams, got {params!r} ({type(params).__name__})")
+        self.dt = check_real("dt", dt, *DT_RANGE)
+        self.substeps = check_int("substeps", substeps, 1, MAX_SUBSTEPS)
+        weights = np.array(check_reals("reward_weights", reward_weights, 3, 0.0, MAX_REWARD_WEIGHT))
+        max_joint_speed = check_real("max_joint_speed", max_joint_speed, 0.0, MAX_JOINT_SPEED, lo_open=True)
+        self.randomize = check_flag("randomize", randomize)
+        encoder_only = check_flag("encoder_only", encoder_only)
+        if render_mode is not None:
+            check_choice("render_mode", render_mode, self.metadata["render_modes"])
+        path = check_choice("path", path, PATH_READINGS)
         self.params = params
         self.nominal_model = ArmModel(params)
         self.disturbance = resolve_disturbance(disturbance)
-        self.dt = float(dt)
-        self.substeps = int(substeps)
-        self.randomize = bool(randomize)
+        check_plant_range(params, self.disturbance)
         self.render_mode = render_mode
         self.task = self._resolve_task(task, path)
         self.task_kind = "position" if isinstance(self.task, SetpointTask) else "track"
-        self.obs_layout = ObsLayout(encoder_only=bool(encoder_only))
+        self.max_episode_steps = episode_steps(self.task.duration, self.dt)
+        self.obs_layout = ObsLayout(encoder_only=encoder_only)
         self._obs_size = self.obs_layout.size
         self.torque_limits = np.array(params.torque_limits)
 
         self.action_space = spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
         self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(self.obs_layout.size,), dtype=np.float32)
 
-        cfg = np.zeros(E.N_CFG)
-        cfg[E.G_DT] = self.dt
-        cfg[E.G_NSUB] = self.substeps
-        cfg[E.G_TLIM:E.G_TLIM + 3] = self.torque_limits
-        cfg[E.G_W:E.G_W + 3] = weights
-        cfg[E.G_FULL_OBS] = 0.0 if encoder_only else 1.0
-        cfg[E.G_QD_MAX] = float(max_joint_speed)
-        self._block_template = self._make_block_template(cfg)
-        self._fixed_task = (self.task.vector(self.nominal_model), self.task.initial_q(self.nominal_model))
-        self._block: np.ndarray | None = None
-        self._keys = np.zeros(E.N_KEYS, dtype=np.uint64)
-        self._draw = None
-        self._episode_task = self.task
+        self.episode_spec = episode_spec(params, self.nominal_model, self.disturbance, self.task, dt=self.dt,
+                                         substeps=self.substeps, randomize=self.randomize, encoder_only=encoder_only,
+                                         reward_weights=weights, max_joint_speed=max_joint_speed)
+        self._episode: Episode | None = None
+        self._running = False             # an episode is under way (reset done, not yet terminated or truncated)
+        self._steps = 0
         self._renderer = None
-        self._trace: list[np.ndarray] = []
+        self._trace_stride = max(1, math.ceil(self.max_episode_steps / TRACE_POINTS))
+        self._trace: deque[np.ndarray] = deque(maxlen=TRACE_POINTS + 1)
+        self._tip = np.zeros(3)
+
+    # Gymnasium's make() sets ``spec`` with max_episode_steps=None (no TimeLimit is registered: the env ends its
+    # episodes itself); fill in the env's own length, as read by SB3 and others.
+    _spec = None
+
+    @property
+    def spec(self):
+        return self._spec
+
+    @spec.setter
+    def spec(self, value) -> None:
+        if value is not None and value.max_episode_steps is None:
+            value = copy.copy(value)
+            value.max_episode_steps = self.max_episode_steps
+        self._spec = value
 
     # ---- construction helpers ---------------------------------------------------------------------------------
     def _resolve_task(self, task, path: str):
-        if path not in PATH_READINGS:
-            raise ValueError(f"path must be one of {PATH_READINGS}, got {path!r}")
         if isinstance(task, (SetpointTask, PathTask)):
             task.vector(self.nominal_model)              # validates it against the arm (reachability)
-            return task
-        if task == "position":
-            return PAPER_POSITIONING
-        if task == "track":
-            return paper_path(path, d1=self.params.lengths[0])
-        raise ValueError(f"task must be one of {TASK_NAMES} or a SetpointTask/PathTask, got {task!r}")
-
-    def _new_episode(self, seq: np.random.SeedSequence):
-        """Draw one episode from its seed sequence and pack it into a kernel block (the vector env calls this
-        too, so both run identical episodes). Returns (block, stream keys, episode state, task)."""
-        draw = draw_episode(self.params, self.disturbance, self.dt, seq)
-        if self.randomize:
-            task = (random_setpoint(draw.task_rng(), self.task.duration) if isinstance(self.task, SetpointTask)
-                    else random_path(draw.task_rng(), self.nominal_model, self.task.duration))
-            task_vector, q0 = task.vector(self.nominal_model), task.initial_q(self.nominal_model)
+        elif isinstance(task, str):
+            check_choice("task", task, TASK_NAMES)
+            task = PAPER_POSITIONING if task == "position" else paper_path(path, d1=self.params.lengths[0])
         else:
-            task, (task_vector, q0) = self.task, self._fixed_task
-        block = self._block_template.copy()
-        block[E.B_PLANT0:E.B_PLANT0 + K.N_COEF] = coefficients(self.params, **draw.plant_changes)
-        if draw.payload_after_event != draw.plant_changes["payload_mass"]:
-            block[E.B_PLANT1:E.B_PLANT1 + K.N_COEF] = coefficients(
-                self.params, **{**draw.plant_changes, "payload_mass": draw.payload_after_event})
-        else:
-            block[E.B_PLANT1:E.B_PLANT1 + K.N_COEF] = block[E.B_PLANT0:E.B_PLANT0 + K.N_COEF]
-        block[E.B_TASK:E.B_TASK + K.N_TASK] = task_vector
-        exo = block[E.B_EXO:E.B_EXO + E.N_EXO]
-        exo[E.E_EVENT] = draw.event_step
-        exo[E.E_MU:E.E_MU + 3] = draw.mean_current
-        exo[E.E_PAYLOAD0] = draw.plant_changes["payload_mass"]
-        exo[E.E_PAYLOAD1] = draw.payload_after_event
-        block[E.B_STATE + E.S_X:E.B_STATE + E.S_X + 3] = q0
-        return block, draw.keys.copy(), _EpisodeState(self.params, draw), task
-
-    def _make_block_template(self, cfg: np.ndarray) -> np.ndarray:
-        """The parts of a block that are the same in every episode: nominal model, noise laws, settings."""
-        config = self.disturbance
-        block = np.zeros(E.N_BLOCK)
-        block[E.B_NOMINAL:E.B_NOMINAL + K.N_COEF] = self.nominal_model.coefficients
-        exo = block[E.B_EXO:E.B_EXO + E.N_EXO]
-        phi = math.exp(-self.dt / config.current_time_constant)
-        stat = np.array([config.current_std, config.current_std, config.current_vertical_std])
-        exo[E.E_PHI] = phi
-        exo[E.E_SIG_STAT:E.E_SIG_STAT + 3] = stat
-        exo[E.E_SIG_INNOV:E.E_SIG_INNOV + 3] = stat * math.sqrt(1.0 - phi * phi)
-        exo[E.E_TAU_NOISE] = config.torque_noise_std
-        exo[E.E_Q_NOISE] = config.q_noise_std
-        exo[E.E_QD_NOISE] = config.qd_noise_std
-        block[E.B_CFG:E.B_CFG + E.N_CFG] = cfg
-        return block
+            raise TypeError(f"task must be one of {list(TASK_NAMES)} or a SetpointTask/PathTask, got {task!r} "
+                            f"({type(task).__name__})")
+        if isinstance(task, PathTask):
+            task.check_reference(self.nominal_model)     # finite, bounded reference: the obs stays in its space
+        return task
 
     # ---- gymnasium API ----------------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        seed = check_seed(seed)
+        check_no_options(options)
         super().reset(seed=seed)
         if seed is not None:
             seq = np.random.SeedSequence(seed)
         else:
             seq = np.random.SeedSequence(int(self.np_random.integers(0, 2 ** 63)))
-        self._block, self._keys, self._draw, self._episode_task = self._new_episode(seq)
-        rec = np.empty(E.N_REC)
+        self._episode = new_episode(self.episode_spec, seq)
+        rec = np.empty(RECORD_WORDS)
         obs = np.empty(self.obs_layout.size, dtype=np.float32)
-        E.reset_one(self._block, self._keys, rec, obs)
-        self._trace = [rec[E.R_EE:E.R_EE + 3].copy()]
+        E.reset_one(self._episode.buffer, rec, obs)
+        self._running = True
+        self._steps = 0
+        self._tip = rec[_EE_POS].copy()
+        self._trace.clear()
+        self._trace.append(self._tip)
         info = record_to_info(rec, False)
         if self.render_mode == "human":
             self.render()
         return obs, info
 
     def step(self, action):
+        if not self._running:
+            raise ResetNeeded("call reset() before step()" if self._episode is None else
+                              "call reset() before step() after the episode ended (terminated or truncated)")
         a = action if type(action) is np.ndarray else np.asarray(action)
         if a.shape != (3,) or a.dtype not in FLOAT_DTYPES:
             a = _checked_action(a)
-        if self._block is None:
-            raise RuntimeError("call reset() before step()")
-        rec = np.empty(E.N_REC)
+        rec = np.empty(RECORD_WORDS)
         obs = np.empty(self._obs_size, dtype=np.float32)
-        status = E.step_one(self._block, self._keys, a, rec, obs)
+        status = E.step_one(self._episode.buffer, a, rec, obs)
         if status == E.STATUS_BAD_ACTION:
             raise ValueError(f"action contains NaN or inf: {a}")
         diverged = status == E.STATUS_DIVERGED
+        self._steps += 1
+        truncated = self._steps >= self.max_episode_steps
+        if diverged or truncated:
+            self._running = False
         if self.render_mode is not None:
-            self._trace.append(rec[E.R_EE:E.R_EE + 3].copy())
+            self._tip = rec[_EE_POS].copy()
+            if self._steps % self._trace_stride == 0:
+                self._trace.append(self._tip)
             if self.render_mode == "human":
                 self.render()
-        return obs, float(rec[E.R_REWARD]), diverged, False, record_to_info(rec, diverged)
+        return obs, float(rec[_REWARD]), diverged, truncated, record_to_info(rec, diverged)
 
     # ---- models -----------------------------------------------------------------------------------------------
     @property
     def plant(self) -> ArmModel:
         """The true plant in effect now (it changes when the payload does). Never for controllers."""
-        if self._draw is None:
+        if self._episode is None:
             raise RuntimeError("call reset() first: the plant is drawn per episode")
-        return self._draw.plant(int(self._block[E.B_STATE + E.S_K]))
+        return self._episode.plant(int(self._episode.record["state"]["k"]))
 
     @property
     def episode_task(self) -> SetpointTask | PathTask:
-        """The task of the current episode (differs from ``task`` when ``randomize``)."""
-        return self._episode_task
+        """The task of the current episode (differs from ``task`` when ``randomize``; the fixed task before the
+        first reset)."""
+        return self.task if self._episode is None else self._episode.task
 
     # ---- rendering --------------------------------------------------------------------------------------------
     def render(self):
         if self.render_mode is None:
             gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
             return None
-        if self._block is None:
+        if self._episode is None:
             raise RuntimeError("call reset() before render()")
         from uwmanip_gym.rendering import ArmRenderer     # matplotlib is imported only when rendering
 
         if self._renderer is None:
             self._renderer = ArmRenderer(self.nominal_model, human=self.render_mode == "human",
                                          fps=self.metadata["render_fps"])
-        q = self._block[E.B_STATE + E.S_X:E.B_STATE + E.S_X + 3]
-        t = self._block[E.B_STATE + E.S_K] * self.dt
-        return self._renderer.draw(q, np.array(self._trace), self._episode_task, t)
+        state = self._episode.record["state"]
+        q = state["x"][:3]
+        t = state["k"] * self.dt
+        trace = list(self._trace)
+        if trace[-1] is not self._tip:                  # thinned: end the trace at the tip
+            trace.append(self._tip)
+        return self._renderer.draw(q, np.array(trace), self._episode.task, t)
 
     def close(self):
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
-
-
-class _EpisodeState:
-    """What an episode drew, kept for ``env.plant`` (whose models are built only when asked for)."""
-
-    def __init__(self, params: ArmParams, draw):
-        self.params = params
-        self.draw = draw
-        self._models: dict[bool, ArmModel] = {}
-
-    def plant(self, step: int) -> ArmModel:
-        after = step >= self.draw.event_step
-        if after not in self._models:
-            self._models[after] = ArmModel(self.draw.plant(self.params, after_event=after))
-        return self._models[after]
 
 
 def _checked_action(a: np.ndarray) -> np.ndarray:
@@ -294,15 +290,39 @@ def _checked_action(a: np.ndarray) -> np.ndarray:
     return a.astype(np.float64)
 
 
+def episode_steps(duration: float, dt: float) -> int:
+    """The number of control periods of an episode: its task's duration over dt, rounded."""
+    n = round(duration / dt)
+    if not 1 <= n <= MAX_EPISODE_STEPS:
+        raise ValueError(f"the task lasts {duration:g} s, i.e. {n} steps of dt = {dt:g} s; an episode must have "
+                         f"1 to {MAX_EPISODE_STEPS} steps")
+    return n
+
+
 FLOAT_DTYPES = (np.dtype(np.float32), np.dtype(np.float64))
-INFO_VECTORS = ("q", "qd", "q_ref", "qd_ref", "qdd_ref", "ee_pos", "ee_ref", "current", "tau_dis", "tau")
+RECORD_WORDS = words(STEP_RECORD)
+_EE_POS = field_slice(STEP_RECORD, "ee_pos")
+_REWARD = field_slice(STEP_RECORD, "reward").start
 
 
-def record_to_info(rec: np.ndarray, diverged: bool) -> dict[str, Any]:
-    """The info dict of a step record (views into rec, which is fresh every step; one literal for speed, in
-    the order of INFO_VECTORS and the record layout of _env_kernel)."""
-    cost_track, cost_vel, cost_effort, _, t, payload = rec[E.R_COST_TRACK:].tolist()
-    return {"q": rec[0:3], "qd": rec[3:6], "q_ref": rec[6:9], "qd_ref": rec[9:12], "qdd_ref": rec[12:15],
-            "ee_pos": rec[15:18], "ee_ref": rec[18:21], "current": rec[21:24], "tau_dis": rec[24:27],
-            "tau": rec[27:30], "t": t, "payload_mass": payload, "reward_tracking": -cost_track,
-            "reward_velocity": -cost_vel, "reward_effort": -cost_effort, "diverged": diverged}
+def _compile_record_to_info():
+    """record_to_info, written out from the STEP_RECORD layout: one dict literal of views and floats (the fastest
+    form; it is in every step). Its source is kept as ``record_to_info.source``."""
+    first = min(field_slice(STEP_RECORD, n).start for n in INFO_SCALARS)
+    last = max(field_slice(STEP_RECORD, n).stop for n in INFO_SCALARS)
+    items = [f"{n!r}: rec[{field_slice(STEP_RECORD, n).start}:{field_slice(STEP_RECORD, n).stop}]"
+             for n in INFO_VECTORS]
+    items += [f"{n!r}: s[{field_slice(STEP_RECORD, n).start - first}]" for n in INFO_SCALARS]
+    source = (f"def record_to_info(rec, diverged):\n"
+              f"    s = rec[{first}:{last}].tolist()\n"
+              f"    return {{{', '.join(items)}, 'diverged': diverged}}\n")
+    namespace: dict[str, Any] = {}
+    exec(compile(source, "<uwmanip_gym record_to_info>", "exec"), namespace)
+    fn = namespace["record_to_info"]
+    fn.__doc__ = ("The info dict of a STEP_RECORD buffer: views into rec (fresh every step) for the vectors, floats "
+                  "for the scalars, and ``diverged``.")
+    fn.source = source
+    return fn
+
+
+record_to_info = _compile_record_to_info()

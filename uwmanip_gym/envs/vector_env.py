@@ -1,62 +1,79 @@
 """A native batched vector env: all sub-envs advance in one compiled, multi-threaded call.
 
-It runs the same kernel (``_env_kernel.step_one``) as :class:`UWManipEnv`, on a 2-D array of per-env blocks,
+It runs the same kernel (``_env_kernel.step_one``) as :class:`UWManipEnv`, on a 2-D array of per-env EPISODE buffers,
 so each sub-env's episode equals the single env's for the same seed, bit for bit.
 """
 
 from __future__ import annotations
 
+import copy
 from typing import Any
 
 import numpy as np
+from gymnasium.error import ResetNeeded
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from uwmanip_gym import _env_kernel as E
-from uwmanip_gym.envs.uwmanip_env import INFO_VECTORS, UWManipEnv
+from uwmanip_gym.envs.uwmanip_env import MAX_EPISODE_STEPS, RECORD_WORDS, UWManipEnv
+from uwmanip_gym.episode import new_episode
+from uwmanip_gym.layouts import EPISODE, INFO_SCALARS, INFO_VECTORS, STEP_RECORD, field_slice, new_buffer
+from uwmanip_gym.validation import check_int, check_no_options, check_seed
 
 __all__ = ["UWManipVectorEnv"]
 
 PARALLEL_MIN_ENVS = 32      # below this many sub-envs one thread is faster (measured: benchmarks/bench_speed.py)
+MAX_NUM_ENVS = 2 ** 20      # about 2.8 GB of per-env episodes, step records and observations
+SEED_SEQUENCES = (list, tuple, range, np.ndarray)
 AUTORESET_MODES = {"next_step": AutoresetMode.NEXT_STEP, "same_step": AutoresetMode.SAME_STEP}
-INFO_SCALARS = ("t", "payload_mass", "reward_tracking", "reward_velocity", "reward_effort")
+_INFO_COLUMNS = tuple((name, field_slice(STEP_RECORD, name)) for name in INFO_VECTORS) + tuple(
+    (name, field_slice(STEP_RECORD, name).start) for name in INFO_SCALARS)
+_REWARD = field_slice(STEP_RECORD, "reward").start
 
 
 class UWManipVectorEnv(VectorEnv):
     """``num_envs`` arms stepped together, for ``gym.make_vec(id, num_envs, vectorization_mode="vector_entry_point")``.
 
     Args:
-        num_envs: number of sub-environments.
-        max_episode_steps: truncation length (``gym.make_vec`` passes the registered one).
+        num_envs: number of sub-environments (1 to 2^20).
+        max_episode_steps: truncation length, at most the task's ``round(duration / dt)`` steps (None: that, as
+            in the single env; an episode never outlasts its task).
         autoreset_mode: ``"next_step"`` (Gymnasium's default: the step after a sub-env ends resets it, returns its
             first observation with reward 0 and ignores its action) or ``"same_step"`` (the ending step already
             returns the first observation of the next episode; the last one is in ``infos["final_obs"]`` and
             ``infos["final_info"]``, as SB3 expects).
         **env_kwargs: the keyword arguments of :class:`UWManipEnv` (rendering is not supported here).
 
-    Seeding: ``reset(seed=s)`` seeds sub-env i with ``s + i``; ``reset(seed=[s0, s1, ...])`` seeds each one.
+    Seeding: ``reset(seed=s)`` seeds sub-env i with ``s + i``; ``reset(seed=[s0, s1, ...])`` seeds each one
+    (each None or an integer >= 0, checked as the single env checks its seed). ``reset`` takes no options.
     The infos are dicts of arrays with Gymnasium's ``"_key"`` masks; their keys are the single env's.
     """
 
     def __init__(self, num_envs: int, max_episode_steps: int | None = None,
                  autoreset_mode: str | AutoresetMode = "next_step", **env_kwargs):
-        if not (isinstance(num_envs, (int, np.integer)) and num_envs >= 1):
-            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
-        if max_episode_steps is not None and not (isinstance(max_episode_steps, (int, np.integer))
-                                                  and max_episode_steps >= 1):
-            raise ValueError(f"max_episode_steps must be None or an integer >= 1, got {max_episode_steps!r}")
+        num_envs = check_int("num_envs", num_envs, 1, MAX_NUM_ENVS)
         if env_kwargs.get("render_mode") is not None:
             raise ValueError("the vector env does not render; make a single env with render_mode instead")
         if isinstance(autoreset_mode, str):
             if autoreset_mode not in AUTORESET_MODES:
                 raise ValueError(f"autoreset_mode must be one of {list(AUTORESET_MODES)}, got {autoreset_mode!r}")
             autoreset_mode = AUTORESET_MODES[autoreset_mode]
+        if not isinstance(autoreset_mode, AutoresetMode):
+            raise TypeError(f"autoreset_mode must be one of {list(AUTORESET_MODES)} or an AutoresetMode, got "
+                            f"{autoreset_mode!r} ({type(autoreset_mode).__name__})")
         if autoreset_mode not in AUTORESET_MODES.values():
             raise ValueError(f"autoreset_mode {autoreset_mode} is not supported")
-        self._proto = UWManipEnv(**env_kwargs)         # validates the kwargs; holds the shared configuration
-        self.num_envs = int(num_envs)
-        self.max_episode_steps = max_episode_steps
+        self._proto = UWManipEnv(**env_kwargs)         # validates the kwargs; its episode_spec is shared
+        task_steps = self._proto.max_episode_steps
+        if max_episode_steps is not None:
+            max_episode_steps = check_int("max_episode_steps", max_episode_steps, 1, MAX_EPISODE_STEPS)
+            if max_episode_steps > task_steps:
+                raise ValueError(f"max_episode_steps={max_episode_steps} is longer than the task, which lasts "
+                                 f"{task_steps} steps ({self._proto.task.duration:g} s at dt = {self._proto.dt:g} s); "
+                                 f"an episode ends with its task: pass a task with a longer duration")
+        self.num_envs = num_envs
+        self.max_episode_steps = task_steps if max_episode_steps is None else max_episode_steps
         self.autoreset_mode = autoreset_mode
         self.metadata = {"autoreset_mode": autoreset_mode, "render_modes": []}
         self.render_mode = None
@@ -68,42 +85,58 @@ class UWManipVectorEnv(VectorEnv):
         self.obs_layout = self._proto.obs_layout
         self.torque_limits = self._proto.torque_limits
         self.dt = self._proto.dt
+        self.task_kind = self._proto.task_kind
 
+        self.episode_spec = self._proto.episode_spec
         n = self.num_envs
-        self._blocks = np.zeros((n, E.N_BLOCK))
-        self._keys = np.zeros((n, E.N_KEYS), dtype=np.uint64)
+        self._episodes = new_buffer(EPISODE, n)         # one EPISODE buffer per row
+        self._steps_taken = self._episodes.view(EPISODE)[:, 0]["state"]["k"]     # a view: the step index of each
         self._rngs: list[np.random.Generator | None] = [None] * n
         self._tasks: list[Any] = [None] * n
         self._needs_reset = np.zeros(n, dtype=bool)
         self._all = np.ones(n, dtype=bool)
         self._started = False
 
+    # as UWManipEnv.spec: make_vec sets the registered spec (max_episode_steps None); fill in the episode length
+    _spec = None
+
+    @property
+    def spec(self):
+        return self._spec
+
+    @spec.setter
+    def spec(self, value) -> None:
+        if value is not None and value.max_episode_steps is None:
+            value = copy.copy(value)
+            value.max_episode_steps = self.max_episode_steps
+        self._spec = value
+
     # ---- episodes ---------------------------------------------------------------------------------------------
     def _start_episode(self, i: int, seed: int | None, rec: np.ndarray, obs: np.ndarray) -> None:
         """Exactly what UWManipEnv.reset does, for sub-env i."""
         if seed is not None:
-            self._rngs[i], _ = seeding.np_random(int(seed))
-            seq = np.random.SeedSequence(int(seed))
+            self._rngs[i], _ = seeding.np_random(seed)
+            seq = np.random.SeedSequence(seed)
         else:
             if self._rngs[i] is None:
                 self._rngs[i], _ = seeding.np_random()
             seq = np.random.SeedSequence(int(self._rngs[i].integers(0, 2 ** 63)))
-        block, keys, _, task = self._proto._new_episode(seq)
-        self._blocks[i] = block
-        self._keys[i] = keys
-        self._tasks[i] = task
-        E.reset_one(self._blocks[i], self._keys[i], rec, obs)
+        self._tasks[i] = new_episode(self.episode_spec, seq, self._episodes[i]).task
+        E.reset_one(self._episodes[i], rec, obs)
 
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
-        if seed is None:
-            seeds = [None] * self.num_envs
-        elif isinstance(seed, (int, np.integer)):
-            seeds = [int(seed) + i for i in range(self.num_envs)]
+        check_no_options(options)
+        if isinstance(seed, SEED_SEQUENCES):
+            if isinstance(seed, np.ndarray) and seed.ndim != 1:
+                raise ValueError(f"reset(seed=array) needs a 1-D array of {self.num_envs} seeds, got shape "
+                                 f"{seed.shape}")
+            if len(seed) != self.num_envs:
+                raise ValueError(f"reset(seed=[...]) needs {self.num_envs} seeds, got {len(seed)}")
+            seeds = [check_seed(s, f"seed[{i}]") for i, s in enumerate(seed)]
         else:
-            seeds = list(seed)
-            if len(seeds) != self.num_envs:
-                raise ValueError(f"reset(seed=[...]) needs {self.num_envs} seeds, got {len(seeds)}")
-        recs = np.empty((self.num_envs, E.N_REC))
+            first = check_seed(seed)                    # the single env's check and message
+            seeds = [None] * self.num_envs if first is None else [first + i for i in range(self.num_envs)]
+        recs = np.empty((self.num_envs, RECORD_WORDS))
         obs = np.empty((self.num_envs, self._proto.obs_layout.size), dtype=np.float32)
         for i, s in enumerate(seeds):
             self._start_episode(i, s, recs[i], obs[i])
@@ -113,7 +146,7 @@ class UWManipVectorEnv(VectorEnv):
 
     def step(self, actions):
         if not self._started:
-            raise RuntimeError("call reset() before step()")
+            raise ResetNeeded("call reset() before step()")
         a = np.asarray(actions)
         if a.shape != (self.num_envs, 3):
             raise ValueError(f"actions must have shape ({self.num_envs}, 3), got {a.shape}")
@@ -125,20 +158,19 @@ class UWManipVectorEnv(VectorEnv):
             rows = np.nonzero(~np.all(np.isfinite(a), axis=1))[0]
             raise ValueError(f"actions contain NaN or inf (sub-envs {rows.tolist()})")
         n = self.num_envs
-        recs = np.empty((n, E.N_REC))
+        recs = np.empty((n, RECORD_WORDS))
         obs = np.empty((n, self._proto.obs_layout.size), dtype=np.float32)
         status = np.zeros(n, dtype=np.int64)
         restarting = self._needs_reset.copy()
         active = ~restarting
         kernel = E.step_batch if n >= PARALLEL_MIN_ENVS else E.step_batch_serial
-        kernel(self._blocks, self._keys, a, active, recs, obs, status)
+        kernel(self._episodes, a, active, recs, obs, status)
         for i in np.nonzero(restarting)[0]:             # NEXT_STEP autoreset: this step starts a new episode
             self._start_episode(i, None, recs[i], obs[i])
         terminated = (status == E.STATUS_DIVERGED) & active
-        truncated = np.zeros(n, dtype=bool)
-        if self.max_episode_steps is not None:              # as TimeLimit: may coincide with termination
-            truncated = (self._blocks[:, E.B_STATE + E.S_K] >= self.max_episode_steps) & active
-        rewards = np.where(active, recs[:, E.R_REWARD], 0.0)
+        # as the single env (and an outer TimeLimit): may coincide with termination
+        truncated = (self._steps_taken >= self.max_episode_steps) & active
+        rewards = np.where(active, recs[:, _REWARD], 0.0)
         done = terminated | truncated
         if self.autoreset_mode == AutoresetMode.NEXT_STEP:
             self._needs_reset = done
@@ -159,11 +191,7 @@ class UWManipVectorEnv(VectorEnv):
 
     def _infos(self, recs: np.ndarray, diverged: np.ndarray, mask: np.ndarray | None = None) -> dict:
         """Gymnasium's dict-of-arrays infos of a batch of step records, with "_key" masks (default: all)."""
-        infos: dict[str, np.ndarray] = {}
-        for j, name in enumerate(INFO_VECTORS):
-            infos[name] = recs[:, 3 * j:3 * j + 3]
-        for name, col in zip(INFO_SCALARS, (E.R_TIME, E.R_PAYLOAD, E.R_COST_TRACK, E.R_COST_VEL, E.R_COST_EFFORT)):
-            infos[name] = -recs[:, col] if name.startswith("reward_") else recs[:, col]
+        infos: dict[str, np.ndarray] = {name: recs[:, col] for name, col in _INFO_COLUMNS}
         infos["diverged"] = diverged
         mask = self._all if mask is None else mask
         for name in list(infos):

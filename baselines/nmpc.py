@@ -1,0 +1,583 @@
+"""Nonlinear model-predictive control on the nominal model (NMPC), and its offset-free variant with the
+disturbance observer (NMPC+DOB).
+
+At every control step the controller solves, from the measured state x0 = (q, qd), the optimal control problem
+
+    min  sum_{k=1..N} c_k (w_q |q_k - q_d(t_k)|^2 + w_qd |qd_k - qd_d(t_k)|^2)
+           + w_tau sum_{k=0..N-1} |(tau_k - tau_ff(t_k)) / tau_max|^2
+    s.t. x_{k+1} = F(x_k, tau_k, d_hat)     (RK4 over one interval h of the nominal model)
+         -tau_max <= tau_k <= tau_max      (the actuators' limits, hard)
+
+by multiple shooting over N intervals of h = horizon / N (t_k = k h), with c_k = 1 and c_N the terminal weight,
+and tau_ff the nominal inverse dynamics of the reference (so that following the reference costs no torque
+penalty: no offset from the regularisation). It applies tau_0 for one control period and solves again,
+warm-started from the previous solution shifted by dt. IPOPT (shipped with CasADi's wheel) solves it, with the
+NLP's functions compiled to C once per machine (docs/controllers.md).
+
+* The model is the nominal one, written symbolically from the same coefficients as the compiled kernels
+  (:class:`SymbolicArm`): M(q), C(q, qd) qd, G(q) and the Morison strip integrals of the damping with the same
+  Gauss points, in still water. It equals :class:`uwmanip_gym.ArmModel` to rounding except for one documented
+  smoothing for the solver: |x| is replaced by sqrt(x^2 + eps^2) in the quadratic drag and skin friction
+  (eps = ``smoothing``, 1e-3 m/s: the derivative of |x| is undefined at rest; the difference is at most that of
+  a linear damping of Cd rho r eps per length, about 4% of the model's own linear damping). ``smoothing=0``
+  gives the exact model (tests/test_nmpc.py compares it with ArmModel to 1e-9).
+* The reference over the horizon: the observation holds q_d, qd_d and qdd_d at the current time only, so the
+  controller extrapolates it with constant acceleration, q_d(t + s) = q_d + qd_d s + qdd_d s^2 / 2. That is
+  exact for set-points and, for the paper's path (omega = 0.1 rad/s), off by O(jerk s^3) ~ 1e-6 rad over 0.3 s.
+  It uses nothing but the observation (as every other controller), so it works unchanged in the vector env,
+  with random tasks and with policies evaluated on unknown tasks.
+* NMPC+DOB (offset-free): the estimate d_hat of TSMC+DOB's observer enters the prediction as a constant input,
+  M qdd + n = tau + d_hat, and the feed-forward tau_ff as M qdd_d + n - d_hat.
+* A solver failure (IPOPT's status neither "Solve_Succeeded" nor "Solved_To_Acceptable_Level", an exception, or
+  a non-finite solution) never reaches the plant. The action is then the last successful plan shifted by the
+  time since it was computed (its torque for the current interval), while that plan lasts; after that, the
+  torque of CTC (CTC+DOB for NMPC+DOB) with its frozen gains, clipped to the limits. Failures are counted per
+  row and episode (:attr:`NMPC.solver_failures`) and in total (:attr:`NMPC.n_solver_failures`).
+
+CasADi is imported only when an NMPC is built (``pip install 'uwmanip-gym[mpc]'``), so ``import baselines``
+works without it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import math
+import os
+import shutil
+import subprocess
+import tempfile
+import time
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from baselines.controller import Controller, validate_gains
+from baselines.ctc import CTC_GAINS
+from baselines.tsmc_dob import DisturbanceObserver
+from uwmanip_gym import ArmModel
+from uwmanip_gym import _kernels as K
+
+__all__ = ["NMPC", "NMPCDOB", "NMPCGains", "SymbolicArm", "import_casadi"]
+
+SUCCESS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+N_PARAMS = 22                               # x0 (6), q_d, qd_d, qdd_d (9), d_hat (3), the four cost weights
+CFLAGS = ("-O1", "-fPIC", "-shared")         # -O1: most of -O2's speed at half its compile time
+
+
+def import_casadi():
+    """Import CasADi, or raise ImportError saying how to install it."""
+    try:
+        import casadi
+    except ImportError as exc:                       # pragma: no cover - depends on the installation
+        raise ImportError("NMPC needs CasADi (with its bundled IPOPT): pip install 'uwmanip-gym[mpc]' "
+                          "(or pip install 'casadi>=3.6')") from exc
+    return casadi
+
+
+# ---- the nominal model as a CasADi expression ---------------------------------------------------------------
+class SymbolicArm:
+    """The equations of motion of an :class:`~uwmanip_gym.ArmModel` as CasADi SX expressions (still water).
+
+    The same closed forms and coefficients as :mod:`uwmanip_gym._kernels` (docs/model.md): M(q) with added mass,
+    C(q, qd) qd from the Christoffel symbols of M, G(q) gravity minus buoyancy, and the damping D(q, qd) by
+    Morison strip theory with the kernels' 4-point Gauss rule.
+
+    Args:
+        model: the (nominal) arm model whose coefficients to use.
+        smoothing: eps [m/s, rad/s] of the smooth |x| = sqrt(x^2 + eps^2) in the quadratic drag and skin
+            friction (0: the exact, non-smooth model).
+    """
+
+    def __init__(self, model: ArmModel, smoothing: float = 0.0):
+        if not isinstance(model, ArmModel):
+            raise TypeError(f"model must be an ArmModel, got {type(model).__name__}")
+        if not (math.isfinite(smoothing) and smoothing >= 0):
+            raise ValueError(f"smoothing must be finite and >= 0, got {smoothing!r}")
+        self.ca = import_casadi()
+        self.c = np.asarray(model.coefficients, dtype=float)
+        self.eps2 = float(smoothing) ** 2
+
+    def _abs(self, x):
+        ca = self.ca
+        return ca.fabs(x) if self.eps2 == 0.0 else ca.sqrt(x * x + self.eps2)
+
+    def _norm(self, sq):
+        return self.ca.sqrt(sq + self.eps2)
+
+    @staticmethod
+    def _trig(ca, q):
+        s2, c2, s3, c3 = ca.sin(q[1]), ca.cos(q[1]), ca.sin(q[2]), ca.cos(q[2])
+        return s2, c2, s3, c3, s2 * c3 + c2 * s3, c2 * c3 - s2 * s3
+
+    def _mass_entries(self, s2, c2, s3, c3, s23, c23):
+        c = self.c
+        L2, k2, k3, n0, n1, n2 = c[K.C_L2], c[K.C_K2], c[K.C_K3], c[K.C_N0], c[K.C_N1], c[K.C_N2]
+        m11 = (c[K.C_IZ1] + k2 + k3 + (c[K.C_A22] + n0 * L2 * L2) * c2 * c2 + k2 * s2 * s2
+               + 2.0 * n1 * L2 * c2 * c23 + n2 * c23 * c23 + k3 * s23 * s23)
+        m22 = (c[K.C_A22] + k2 + n0 * L2 * L2 * c3 * c3 + c[K.C_A0] * L2 * L2 * s3 * s3
+               + 2.0 * n1 * L2 * c3 + n2 + k3)
+        m23 = n1 * L2 * c3 + n2 + k3
+        m33 = n2 + k3
+        return m11, m22, m23, m33
+
+    def _coriolis(self, s2, c2, s3, c3, s23, c23, qd):
+        c = self.c
+        L2, k2, k3, n0, n1, n2 = c[K.C_L2], c[K.C_K2], c[K.C_K3], c[K.C_N0], c[K.C_N1], c[K.C_N2]
+        p = c[K.C_A22] + n0 * L2 * L2
+        d11_2 = -(p - k2) * 2.0 * s2 * c2 - 2.0 * n1 * L2 * (s2 * c23 + c2 * s23) - (n2 - k3) * 2.0 * s23 * c23
+        d11_3 = -2.0 * n1 * L2 * c2 * s23 - (n2 - k3) * 2.0 * s23 * c23
+        d22_3 = (c[K.C_A0] - n0) * L2 * L2 * 2.0 * s3 * c3 - 2.0 * n1 * L2 * s3
+        d23_3 = -n1 * L2 * s3
+        w1, w2, w3 = qd[0], qd[1], qd[2]
+        return ((d11_2 * w2 + d11_3 * w3) * w1,
+                d22_3 * w2 * w3 + d23_3 * w3 * w3 - 0.5 * d11_2 * w1 * w1,
+                -0.5 * d11_3 * w1 * w1 - 0.5 * d22_3 * w2 * w2)
+
+    def _strip(self, kd, kf, ur, uz, wr, wt, wz):
+        """Force per length on a strip with axis (ur, 0, uz) at relative velocity w (as the kernels')."""
+        kl = self.c[K.C_KL]
+        wa = wr * ur + wz * uz
+        nr, nt, nz = wr - wa * ur, wt, wz - wa * uz
+        kn = kd * self._norm(nr * nr + nt * nt + nz * nz) + kl
+        ka = kf * self._abs(wa) + kl
+        return -(kn * nr + ka * wa * ur), -kn * nt, -(kn * nz + ka * wa * uz)
+
+    def _hydro(self, s2, c2, s23, c23, qd):
+        """Generalised hydrodynamic forces Q in still water (D = -Q)."""
+        c = self.c
+        L2, L3 = c[K.C_L2], c[K.C_L3]
+        qd1, qd2, qd3 = qd[0], qd[1], qd[2]
+        q1 = -c[K.C_KCOL] * self._abs(qd1) * qd1
+        q2 = 0.0
+        q3 = 0.0
+        qd23 = qd2 + qd3
+        for x, wg in zip(K.GAUSS_X, K.GAUSS_W):
+            s = 0.5 * L2 * (1.0 + x)
+            w = 0.5 * L2 * wg
+            fr, ft, fz = self._strip(c[K.C_KD2], c[K.C_KF2], c2, s2, -s * s2 * qd2, s * c2 * qd1, s * c2 * qd2)
+            q1 = q1 + w * s * c2 * ft
+            q2 = q2 + w * s * (-s2 * fr + c2 * fz)
+            s = 0.5 * L3 * (1.0 + x)
+            w = 0.5 * L3 * wg
+            rad = L2 * c2 + s * c23
+            fr, ft, fz = self._strip(c[K.C_KD3], c[K.C_KF3], c23, s23, -L2 * s2 * qd2 - s * s23 * qd23, rad * qd1,
+                                     L2 * c2 * qd2 + s * c23 * qd23)
+            n2f = -s2 * fr + c2 * fz
+            n3f = -s23 * fr + c23 * fz
+            q1 = q1 + w * rad * ft
+            q2 = q2 + w * (L2 * n2f + s * n3f)
+            q3 = q3 + w * s * n3f
+        return q1, q2, q3
+
+    def mass_matrix(self, q):
+        """M(q), a 3x3 expression."""
+        ca = self.ca
+        m11, m22, m23, m33 = self._mass_entries(*self._trig(ca, q))
+        return ca.vertcat(ca.horzcat(m11, 0, 0), ca.horzcat(0, m22, m23), ca.horzcat(0, m23, m33))
+
+    def bias_torque(self, q, qd):
+        """n(q, qd) = C(q, qd) qd + D(q, qd) + G(q), a 3-vector expression."""
+        ca = self.ca
+        s2, c2, s3, c3, s23, c23 = self._trig(ca, q)
+        h = self._coriolis(s2, c2, s3, c3, s23, c23, qd)
+        f = self._hydro(s2, c2, s23, c23, qd)
+        g3 = self.c[K.C_G3] * c23
+        g = (0.0, self.c[K.C_G2] * c2 + g3, g3)
+        return ca.vertcat(*[(h[i] - f[i]) + g[i] for i in range(3)])
+
+    def forward_dynamics(self, q, qd, tau):
+        """qdd of M(q) qdd + n(q, qd) = tau, a 3-vector expression (M's block structure solved in closed form)."""
+        ca = self.ca
+        s2, c2, s3, c3, s23, c23 = self._trig(ca, q)
+        m11, m22, m23, m33 = self._mass_entries(s2, c2, s3, c3, s23, c23)
+        r = tau - self.bias_torque(q, qd)
+        det = m22 * m33 - m23 * m23
+        return ca.vertcat(r[0] / m11, (m33 * r[1] - m23 * r[2]) / det, (m22 * r[2] - m23 * r[1]) / det)
+
+    def functions(self) -> dict:
+        """CasADi Functions ``mass(q)``, ``bias(q, qd)``, ``forward(q, qd, tau)`` (numeric evaluation, tests)."""
+        ca = self.ca
+        q, qd, tau = ca.SX.sym("q", 3), ca.SX.sym("qd", 3), ca.SX.sym("tau", 3)
+        return {"mass": ca.Function("mass", [q], [self.mass_matrix(q)]),
+                "bias": ca.Function("bias", [q, qd], [self.bias_torque(q, qd)]),
+                "forward": ca.Function("forward", [q, qd, tau], [self.forward_dynamics(q, qd, tau)])}
+
+
+# ---- the optimal control problem ------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class NMPCGains:
+    """Settings of NMPC: the horizon, the cost weights and the solver's limits.
+
+    Attributes:
+        horizon: prediction horizon [s].
+        intervals: shooting intervals N over the horizon (each h = horizon / N long).
+        substeps: RK4 steps per interval in the prediction.
+        q_weight: weight of |q - q_d|^2 in the stage cost [1/rad^2].
+        qd_weight: weight of |qd - qd_d|^2 [s^2/rad^2].
+        torque_weight: weight of |(tau - tau_ff) / tau_max|^2 (per interval; tau_ff: nominal inverse dynamics of
+            the reference).
+        terminal_weight: factor of the state cost at the end of the horizon (>= 1).
+        alpha: observer parameter of NMPC+DOB, L = alpha M^-1 [kg m^2/s] (as TSMC+DOB; 0 switches the observer
+            off; unused by NMPC).
+        smoothing: eps of the smooth |x| in the model's quadratic drag [m/s] (see the module docstring).
+        max_iter: IPOPT's iteration limit per control step; reaching it counts as a solver failure.
+        tol: IPOPT's convergence tolerance.
+        codegen: compile the NLP's functions to C (once per machine, cached: :func:`cache_dir`) when a C
+            compiler is found; False runs them in CasADi's virtual machine (the same numbers up to rounding,
+            two to three times slower).
+    """
+
+    horizon: float = 0.3
+    intervals: int = 15
+    substeps: int = 1
+    q_weight: float = 1.0
+    qd_weight: float = 1e-3
+    torque_weight: float = 1e-3
+    terminal_weight: float = 10.0
+    alpha: float = 2.0
+    smoothing: float = 1e-3
+    max_iter: int = 50
+    tol: float = 1e-6
+    codegen: bool = True
+
+    def __post_init__(self):
+        for name in ("intervals", "substeps", "max_iter"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+                raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
+        validate_gains(self)
+        for name in ("horizon", "tol"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)!r}")
+        if not self.terminal_weight >= 1.0:
+            raise ValueError(f"terminal_weight must be >= 1, got {self.terminal_weight!r}")
+        if not isinstance(self.codegen, bool):
+            raise TypeError(f"codegen must be a bool, got {self.codegen!r}")
+        if self.q_weight + self.qd_weight <= 0:
+            raise ValueError("q_weight and qd_weight must not both be 0 (nothing to track)")
+
+    @property
+    def interval(self) -> float:
+        """Length h of one shooting interval [s]."""
+        return self.horizon / self.intervals
+
+
+# qd_weight and torque_weight from `python -m baselines.tune nmpc` and `nmpc_dob` (docs/controllers.md): nominal
+# plant, no disturbance; the same grid point for both laws.
+NMPC_GAINS = NMPCGains(qd_weight=1e-3, torque_weight=1e-3)
+NMPC_DOB_GAINS = NMPC_GAINS
+
+_SOLVERS: dict = {}                 # (coefficients, limits, gains) -> built problem, shared by instances
+
+
+class _Problem:
+    """The multiple-shooting NLP of one (model, limits, settings), with a cold- and a warm-starting IPOPT.
+
+    Decision variables w = (tau_0, x_1, tau_1, x_2, ..., tau_{N-1}, x_N) (so that the KKT matrix is banded);
+    parameters p = (x0, q_d, qd_d, qdd_d, d_hat, w_q, w_qd, w_tau, c_N); constraints
+    g_k = F(x_k, tau_k, d_hat) - x_{k+1} = 0. The Hessian is the cost's (constant: the cost is quadratic in w),
+    i.e. Gauss-Newton: the curvature of the dynamics is left out, which costs a few iterations near large steps
+    and saves the second derivatives of the drag integrals, most of the work of an exact Hessian."""
+
+    def __init__(self, model: ArmModel, limits: np.ndarray, g: NMPCGains):
+        ca = import_casadi()
+        arm = SymbolicArm(model, g.smoothing)
+        N, h = g.intervals, g.interval
+        lim = np.asarray(limits, dtype=float)
+        x, u, d = ca.SX.sym("x", 6), ca.SX.sym("u", 3), ca.SX.sym("d", 3)
+        ode = ca.Function("ode", [x, u, d], [ca.vertcat(x[3:], arm.forward_dynamics(x[:3], x[3:], u + d))])
+        xs, hs = x, h / g.substeps
+        for _ in range(g.substeps):
+            k1 = ode(xs, u, d)
+            k2 = ode(xs + 0.5 * hs * k1, u, d)
+            k3 = ode(xs + 0.5 * hs * k2, u, d)
+            k4 = ode(xs + hs * k3, u, d)
+            xs = xs + hs / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        step = ca.Function("step", [x, u, d], [xs])
+        qr, qdr, qddr = ca.SX.sym("qr", 3), ca.SX.sym("qdr", 3), ca.SX.sym("qddr", 3)
+        feedforward = ca.Function("feedforward", [qr, qdr, qddr, d],
+                                  [ca.mtimes(arm.mass_matrix(qr), qddr) + arm.bias_torque(qr, qdr) - d])
+
+        W, p = ca.MX.sym("w", 9, N), ca.MX.sym("p", N_PARAMS)
+        x0, q0r, qd0r, qdd0r, dh = p[0:6], p[6:9], p[9:12], p[12:15], p[15:18]
+        w_q, w_qd, w_tau, w_end = p[18], p[19], p[20], p[21]        # weights: parameters, not compiled in
+        U, X = W[:3, :], W[3:, :]
+        D = ca.repmat(dh, 1, N)
+        cons = step.map(N)(ca.horzcat(x0, X[:, :-1]), U, D) - X
+
+        def reference(t):                        # the extrapolated reference at the times t (constant qdd_d)
+            t = np.asarray(t, dtype=float)[None, :]
+            return (ca.repmat(q0r, 1, N) + ca.mtimes(qd0r, t) + 0.5 * ca.mtimes(qdd0r, t * t),
+                    ca.repmat(qd0r, 1, N) + ca.mtimes(qdd0r, t))
+
+        t_u = np.arange(N) * h                   # interval starts (torques), then node times (states)
+        q_u, qd_u = reference(t_u)
+        tau_ff = feedforward.map(N)(q_u, qd_u, ca.repmat(qdd0r, 1, N), D)
+        q_x, qd_x = reference(t_u + h)
+        state_cost = ca.sum1(w_q * (X[:3, :] - q_x) ** 2 + w_qd * (X[3:, :] - qd_x) ** 2)
+        cost = (w_tau * ca.sumsqr((U - tau_ff) / ca.repmat(lim, 1, N))
+                + ca.sum2(state_cost[:, :-1]) + w_end * state_cost[:, -1])
+        w = ca.vec(W)
+        nlp = {"x": w, "p": p, "f": cost, "g": ca.vec(cons)}
+
+        # the cost's Hessian in w: diagonal, constant for given weights
+        blocks = [ca.vertcat(ca.repmat(2.0 * w_tau, 3, 1) / lim ** 2, ca.repmat(2.0 * w_q * s, 3, 1),
+                             ca.repmat(2.0 * w_qd * s, 3, 1)) for s in [1.0] * (N - 1) + [w_end]]
+        lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", 6 * N)
+        hess_lag = ca.Function("nlp_hess_l", [w, p, lam_f, lam_g], [lam_f * ca.diag(ca.vertcat(*blocks))],
+                               ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
+        ipopt = {"print_level": 0, "sb": "yes", "max_iter": int(g.max_iter), "tol": float(g.tol),
+                 "acceptable_tol": 1e2 * float(g.tol), "linear_solver": "mumps"}
+        cold = {"print_time": False, "error_on_fail": False, "hess_lag": hess_lag, "ipopt": ipopt}
+        # warm starts reuse the previous multipliers and start close to the central path
+        warm = {**cold, "ipopt": {**ipopt, "warm_start_init_point": "yes", "mu_init": 1e-4,
+                                  "warm_start_bound_push": 1e-6, "warm_start_mult_bound_push": 1e-6}}
+        self.compiled = _compiled_nlp(ca, ca.nlpsol("nmpc_gen", "ipopt", nlp, cold)) if g.codegen else None
+        if self.compiled is not None:
+            try:
+                self.cold = ca.nlpsol("nmpc_cold", "ipopt", self.compiled, cold)
+                self.warm = ca.nlpsol("nmpc_warm", "ipopt", self.compiled, warm)
+            except RuntimeError as exc:              # e.g. a damaged library in the cache
+                warnings.warn(f"NMPC: loading {self.compiled} failed ({str(exc).splitlines()[0]}); the NLP runs "
+                              "in CasADi's virtual machine", RuntimeWarning, stacklevel=3)
+                self.compiled = None
+        if self.compiled is None:
+            self.cold = ca.nlpsol("nmpc_cold", "ipopt", nlp, {**cold, "expand": True})
+            self.warm = ca.nlpsol("nmpc_warm", "ipopt", nlp, {**warm, "expand": True})
+        self.N, self.h = N, h
+        self.nw, self.ng = 9 * N, 6 * N
+        lb = np.full((N, 9), -np.inf)
+        lb[:, :3] = -lim
+        self.lbw, self.ubw = lb.ravel(), -lb.ravel()
+        self.zeros_g = np.zeros(self.ng)
+
+
+def cache_dir() -> Path:
+    """Folder of the compiled NLPs: ``$UWMANIP_NMPC_CACHE``, else ``$XDG_CACHE_HOME`` (``~/.cache``)
+    /uwmanip-gym/nmpc, else a private folder under the temporary folder."""
+    env = os.environ.get("UWMANIP_NMPC_CACHE")
+    home = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    uid = os.getuid() if hasattr(os, "getuid") else None
+    for folder in ([Path(env)] if env else []) + [Path(home) / "uwmanip-gym" / "nmpc",
+                                                  Path(tempfile.gettempdir()) / f"uwmanip-gym-nmpc-{uid}"]:
+        try:
+            folder.mkdir(parents=True, exist_ok=True, mode=0o700)
+            # only a folder of our own: the libraries in it are loaded into the process
+            if os.access(folder, os.W_OK) and (uid is None or folder.stat().st_uid == uid):
+                return folder
+        except OSError:
+            continue
+    raise OSError("no writable folder for the compiled NMPC (set UWMANIP_NMPC_CACHE)")
+
+
+def _compiled_nlp(ca, solver) -> str | None:
+    """Path of a shared library with the NLP's functions compiled to C (``solver``'s), built once per machine and
+    kept in :func:`cache_dir` under the hash of its source; None (CasADi's virtual machine is used) if no C
+    compiler is found or the build fails, with a warning."""
+    compiler = os.environ.get("CC") or shutil.which("gcc") or shutil.which("cc")
+    if not compiler:
+        warnings.warn("NMPC: no C compiler found (gcc, cc or $CC); the NLP runs in CasADi's virtual machine, "
+                      "two to three times slower", RuntimeWarning, stacklevel=4)
+        return None
+    with tempfile.TemporaryDirectory() as tmp:
+        gen = ca.CodeGenerator("nmpc_nlp.c")
+        gen.add(solver.oracle())
+        for name in ("nlp_f", "nlp_g", "nlp_grad_f", "nlp_jac_g", "nlp_grad"):
+            gen.add(solver.get_function(name))
+        src = gen.generate(tmp + os.sep)
+        text = Path(src).read_text()
+        digest = hashlib.sha256("\n".join([text, ca.__version__, *CFLAGS]).encode()).hexdigest()[:20]
+        try:
+            folder = cache_dir()
+        except OSError as exc:
+            warnings.warn(f"NMPC: {exc}; the NLP runs in CasADi's virtual machine", RuntimeWarning, stacklevel=4)
+            return None
+        target = folder / f"nmpc_{digest}.so"
+        if target.exists():
+            return str(target)
+        partial = folder / f".nmpc_{digest}.{os.getpid()}.so"
+        try:
+            subprocess.run([compiler, *CFLAGS, src, "-o", str(partial)], check=True, capture_output=True,
+                           timeout=1800)
+            os.replace(partial, target)          # atomic: a concurrent build of the same source is harmless
+        except (OSError, subprocess.SubprocessError) as exc:
+            if partial.exists():
+                partial.unlink()
+            detail = getattr(exc, "stderr", b"") or b""
+            warnings.warn(f"NMPC: compiling the NLP failed ({exc}; {detail.decode(errors='replace')[:200]}); it "
+                          "runs in CasADi's virtual machine", RuntimeWarning, stacklevel=4)
+            return None
+    return str(target)
+
+
+def _problem(model: ArmModel, limits: np.ndarray, g: NMPCGains) -> _Problem:
+    # the weights are parameters of the NLP: settings that differ only in them share one problem
+    g = dataclasses.replace(g, q_weight=1.0, qd_weight=1.0, torque_weight=1.0, terminal_weight=1.0, alpha=1.0)
+    key = (model.coefficients.tobytes(), np.asarray(limits, dtype=float).tobytes(), g)
+    if key not in _SOLVERS:
+        _SOLVERS[key] = _Problem(model, limits, g)
+    return _SOLVERS[key]
+
+
+class NMPC(Controller):
+    """Nonlinear MPC on the nominal model, solved by IPOPT at every control step (see the module docstring).
+
+    A batch is solved row by row; each row keeps its own warm start, plan and failure count, cleared when its
+    episode starts.
+
+    Attributes:
+        solver_failures: failed solves of each row in its current episode, shape (N,).
+        last_failed: whether each row's solve in the last call failed (its action was the fallback), shape (N,).
+        n_solver_failures: failed solves since construction (every row, every episode).
+        n_solves: solves since construction.
+        solve_times: wall time of every solve since construction [s] (benchmarks/bench_mpc.py).
+        solve_cpu_times: the process's CPU time of every solve [s] (unlike the wall time, it does not count the
+            time the process waited for a core on a busy machine).
+        iterations: IPOPT's iteration count of every solve since construction (-1: an exception).
+        statuses: how often each IPOPT return status occurred since construction.
+    """
+
+    gains_type = NMPCGains
+    default_gains = NMPC_GAINS
+    name = "NMPC"
+    observer = False                     # NMPC+DOB: the observer's estimate enters the prediction
+
+    def __init__(self, model, dt, torque_limits, obs_layout, gains=None):
+        super().__init__(model, dt, torque_limits, obs_layout, gains)
+        self._problem = _problem(self.model, self.torque_limits, self.gains)
+        g = self.gains
+        self._weights = np.array([g.q_weight, g.qd_weight, g.torque_weight, g.terminal_weight])
+        self._w = None
+        self.solver_failures = np.zeros(0, dtype=np.int64)
+        self.last_failed = np.zeros(0, dtype=bool)
+        self.n_solver_failures = 0
+        self.n_solves = 0
+        self.solve_times: list[float] = []
+        self.solve_cpu_times: list[float] = []
+        self.iterations: list[int] = []
+        self.statuses: dict[str, int] = {}
+
+    # ---- state ------------------------------------------------------------------------------------------------
+    def _reset_rows(self, rows: np.ndarray) -> None:
+        n, pb = self._n, self._problem
+        if self._w is None or self._w.shape[0] != n:
+            self._w = np.zeros((n, pb.nw))               # last successful solution of each row
+            self._lam_w = np.zeros((n, pb.nw))           # and its multipliers
+            self._lam_g = np.zeros((n, pb.ng))
+            self._x0 = np.zeros((n, 6))                  # the state it started from
+            self._elapsed = np.full(n, np.inf)           # time since it was computed [s]; inf: no plan
+            self.solver_failures = np.zeros(n, dtype=np.int64)
+            self.last_failed = np.zeros(n, dtype=bool)
+            self._dob = DisturbanceObserver(self.gains.alpha, self.dt) if self.observer else None
+        self._elapsed[rows] = np.inf
+        self.solver_failures[rows] = 0
+        self.last_failed[rows] = False
+        if self._dob is not None:
+            self._dob.reset_rows(n, rows)
+
+    @property
+    def last_plan(self) -> np.ndarray:
+        """Each row's torques [N m] over the horizon of its last successful solve, shape (N, intervals, 3)."""
+        if self._w is None:
+            return np.zeros((0, self._problem.N, 3))
+        return self._w.reshape(self._n, self._problem.N, 9)[:, :, :3].copy()
+
+    # ---- the warm start ---------------------------------------------------------------------------------------
+    def _shifted(self, i: int, s: float):
+        """Row i's last solution shifted by s [s] as an initial guess: the states interpolated in time, the
+        torques and multipliers those of the interval that contains the new time (the last one held)."""
+        pb = self._problem
+        N, h = pb.N, pb.h
+        w = self._w[i].reshape(N, 9)
+        nodes = np.vstack([self._x0[i], w[:, 3:]])          # x at times 0, h, ..., N h
+        t_new = np.arange(1, N + 1) * h + s
+        x_new = np.stack([np.interp(t_new, np.arange(N + 1) * h, nodes[:, j]) for j in range(6)], axis=1)
+        k = np.minimum(((np.arange(N) * h + s) / h + 1e-9).astype(int), N - 1)
+        guess = np.concatenate([w[k, :3], x_new], axis=1).ravel()
+        lam_w = self._lam_w[i].reshape(N, 9)[k].ravel()
+        lam_g = self._lam_g[i].reshape(N, 6)[k].ravel()
+        return guess, lam_w, lam_g
+
+    # ---- the control law --------------------------------------------------------------------------------------
+    def _ctc_torque(self, parts, M, n, d_hat) -> np.ndarray:
+        """The last fallback: CTC's (CTC+DOB's) torque with its frozen gains, clipped to the limits."""
+        g = CTC_GAINS
+        acc = (parts["qdd_ref"] + np.asarray(g.kd) * (parts["qd_ref"] - parts["qd"])
+               + np.asarray(g.kp) * (parts["q_ref"] - parts["q"]))
+        tau = np.einsum("nij,nj->ni", M, acc) + n - d_hat
+        return np.clip(tau, -self.torque_limits, self.torque_limits)
+
+    def torque(self, parts):
+        q, qd = parts["q"], parts["qd"]
+        M = self.model.mass_matrix(q).reshape(-1, 3, 3)
+        n = self.model.bias_torque(q, qd)
+        d_hat = self._dob.update(M, n, qd) if self.observer else np.zeros_like(q)
+        fallback = self._ctc_torque(parts, M, n, d_hat)
+        x0 = np.concatenate([q, qd], axis=1)
+        p = np.concatenate([x0, parts["q_ref"], parts["qd_ref"], parts["qdd_ref"], d_hat,
+                            np.broadcast_to(self._weights, (len(q), 4))], axis=1)
+        tau = np.empty_like(q)
+        for i in range(len(q)):
+            tau[i] = self._solve_row(i, x0[i], p[i], fallback[i])
+        return tau
+
+    def _solve_row(self, i: int, x0: np.ndarray, p: np.ndarray, fallback: np.ndarray) -> np.ndarray:
+        """Solve row i's problem; return the torque to apply (the plan's first, or the fallback on failure)."""
+        pb = self._problem
+        s = self._elapsed[i] + self.dt               # age of the last plan at this step
+        warm = s < pb.N * pb.h * (1.0 - 1e-9)        # (the tolerance: s is a sum of control periods)
+        if warm:
+            guess, lam_w, lam_g = self._shifted(i, s)
+            solver, args = pb.warm, {"x0": guess, "lam_x0": lam_w, "lam_g0": lam_g}
+        else:                                        # hold the state, with the fallback's torque
+            solver, args = pb.cold, {"x0": np.tile(np.concatenate([fallback, x0]), pb.N)}
+        start, start_cpu = time.perf_counter(), time.process_time()
+        try:
+            sol = solver(p=p, lbx=pb.lbw, ubx=pb.ubw, lbg=pb.zeros_g, ubg=pb.zeros_g, **args)
+            stats = solver.stats()
+            status, iters = str(stats.get("return_status", "unknown")), int(stats.get("iter_count", -1))
+            w = np.asarray(sol["x"], dtype=float).ravel()
+            ok = status in SUCCESS and bool(np.all(np.isfinite(w)))
+        except RuntimeError as exc:                  # an evaluation error inside CasADi
+            status, iters, ok = f"exception: {str(exc).splitlines()[0][:60]}", -1, False
+        self.solve_times.append(time.perf_counter() - start)
+        self.solve_cpu_times.append(time.process_time() - start_cpu)
+        self.iterations.append(iters)
+        self.statuses[status] = self.statuses.get(status, 0) + 1
+        self.n_solves += 1
+        self.last_failed[i] = not ok
+        if ok:
+            self._w[i] = w
+            self._lam_w[i] = np.asarray(sol["lam_x"], dtype=float).ravel()
+            self._lam_g[i] = np.asarray(sol["lam_g"], dtype=float).ravel()
+            self._x0[i] = x0
+            self._elapsed[i] = 0.0
+            return np.clip(w[:3], -self.torque_limits, self.torque_limits)
+        self.solver_failures[i] += 1
+        self.n_solver_failures += 1
+        if warm:                                     # the last plan's torque for the current interval
+            self._elapsed[i] = s
+            k = min(int(s / pb.h + 1e-9), pb.N - 1)
+            return np.clip(self._w[i, 9 * k:9 * k + 3], -self.torque_limits, self.torque_limits)
+        self._elapsed[i] = np.inf
+        return fallback
+
+    def _applied(self, tau: np.ndarray) -> None:
+        if self._dob is not None:
+            self._dob.applied(tau)
+
+
+class NMPCDOB(NMPC):
+    """NMPC with TSMC+DOB's disturbance estimate as a constant input over the horizon (offset-free)."""
+
+    default_gains = NMPC_DOB_GAINS
+    name = "NMPC+DOB"
+    observer = True
+
+    @property
+    def disturbance_estimate(self) -> np.ndarray:
+        """The observer's current estimate d_hat of the lumped disturbance [N m], shape (N, 3)."""
+        return self._dob.estimate

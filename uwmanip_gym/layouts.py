@@ -1,0 +1,175 @@
+"""Every memory layout of the compiled core, defined once, by name: numpy structured dtypes.
+
+The kernels (:mod:`uwmanip_gym._kernels`, :mod:`uwmanip_gym._env_kernel`) read and write these records by field
+name (``episode.state.k += 1``, ``c.L2``); everything else that needs a layout derives it from here: the
+observation fields (:class:`~uwmanip_gym.observation.ObsLayout`), the ``info`` keys and their record offsets, the
+per-episode buffers of both envs. No offset is written by hand anywhere, integers and flags are stored as
+integers and bools, and overlapping fields cannot exist (numpy lays the fields out).
+
+Buffers cross the Python/numba boundary as plain float64 arrays of ``words(dtype)`` entries (numba dispatches
+those fastest) and the kernels view them as records (``buffer.view(EPISODE)[0]``, free in compiled code). Every
+dtype is aligned (``align=True``), so each is a whole number of float64 words.
+
+To add a per-episode quantity: add a field to the record it belongs to (for example ``EXO`` for a drawn
+disturbance parameter), write it where the episode is drawn (:func:`uwmanip_gym.episode.new_episode`) and read it
+in the kernel by name. The compiled kernels' cache follows this file (:mod:`uwmanip_gym._kernel_stamp`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["COEFFICIENTS", "EPISODE", "EXO", "FLOW", "INFO_SCALARS", "INFO_VECTORS", "KEYS", "N_STRIPS", "N_WAVES",
+           "OBS_ENCODER", "OBS_FULL", "SETTINGS", "STATE", "STEP_RECORD", "TASK", "field_slice", "new_buffer",
+           "words"]
+
+f8, i8, u8, f4 = np.float64, np.int64, np.uint64, np.float32
+
+
+def _record(fields: list[tuple]) -> np.dtype:
+    return np.dtype(fields, align=True)
+
+
+# ---- the arm's coefficients (model.coefficients builds them from ArmParams; docs/model.md names them) --------------
+COEFFICIENTS = _record([
+    ("d1", f8), ("L2", f8), ("L3", f8),     # column height, link lengths [m]
+    ("Iz1", f8),                            # column inertia about z [kg m^2]
+    ("A22", f8),                            # link 2: second moment of normal (rigid + added) mass [kg m^2]
+    ("K2", f8), ("K3", f8),                 # m_k r_k^2 / 4: cross-section inertia of links 2, 3 [kg m^2]
+    ("N0", f8), ("N1", f8), ("N2", f8),     # link 3 + payload: moments 0..2 of normal mass [kg, kg m, kg m^2]
+    ("A0", f8),                             # link 3 + payload: axial (rigid) mass [kg]
+    ("G2", f8), ("G3", f8),                 # gravity-minus-buoyancy load coefficients [N m]
+    ("kd2", f8), ("kd3", f8),               # 0.5 rho Cd 2 r: quadratic normal drag per length [kg/m^2]
+    ("kf2", f8), ("kf3", f8),               # 0.5 rho Cf 2 pi r: quadratic skin friction per length [kg/m^2]
+    ("kl", f8),                             # rho * linear_damping: linear damping per length [kg/(m s)]
+    ("kcol", f8),                           # column skin-friction torque coefficient [kg m^2]
+    ("coulomb", f8, 3),                     # Coulomb friction of the joints [N m]
+    ("viscous", f8, 3),                     # viscous friction of the joints [N m s/rad]
+    ("kfk2", f8), ("kfk3", f8),             # (1 + Ca) rho pi r^2: Froude-Krylov + added mass per length [kg/m]
+])
+N_STRIPS = 4                                # Gauss points (strips) per link of the drag integrals (_kernels)
+N_WAVES = 16                                # components of the irregular sea (waves.py)
+
+# ---- a task (tasks.py writes it; the kernels' reference() reads it) -------------------------------------------------
+TASK_SETPOINT, TASK_PATH = 0, 1
+TASK = _record([
+    ("kind", i8),                           # TASK_SETPOINT or TASK_PATH
+    ("qf", f8, 3),                          # set-point q_f [rad]
+    ("center", f8, 3),                      # path p(t) = center + axis_sin sin(w t + phase) + axis_cos cos(...) [m]
+    ("axis_sin", f8, 3),
+    ("axis_cos", f8, 3),
+    ("omega", f8),                          # w [rad/s]
+    ("phase", f8),                          # [rad]
+    ("elbow", i8),                          # +1: q3 >= 0 branch, -1: q3 <= 0 branch
+    ("clip", np.bool_),                     # project unreachable points onto the reachable shell
+    ("azimuth", f8),                        # azimuth that q1 is unwrapped around (keeps q_d(t) continuous) [rad]
+])
+
+# ---- one episode: what new_episode draws and the state the kernel advances -------------------------------------------
+EXO = _record([                             # the exogenous signals' parameters
+    ("event_step", i8),                     # control step from which the post-event plant applies
+    ("mu", f8, 3),                          # mean water velocity [m/s]
+    ("phi", f8),                            # AR(1) factor exp(-dt / T) of the Gauss-Markov current
+    ("sig_innov", f8, 3),                   # innovation std per axis [m/s]
+    ("sig_stat", f8, 3),                    # stationary std per axis [m/s]
+    ("tau_noise", f8),                      # torque noise std [N m]
+    ("q_noise", f8),                        # position sensor noise std [rad]
+    ("qd_noise", f8),                       # velocity sensor noise std [rad/s]
+    ("payload0", f8),                       # payload before / after the event [kg]
+    ("payload1", f8),
+    ("lifting", np.bool_),                  # vortex-induced lift on
+    ("lift", f8, 2),                        # rho C_L r_k: lift per length and squared normal speed [kg/m^2]
+    ("strouhal", f8, 2),                    # 2 pi St / D_k: shedding phase rate per normal speed [rad/m]
+    ("waves", np.bool_),                    # waves on
+    ("wave_u", f8, N_WAVES),                # orbital velocity amplitude of each component at the arm [m/s]
+    ("wave_a", f8, N_WAVES),                # its acceleration amplitude [m/s^2]
+    ("wave_rot", f8, (N_WAVES, 2)),         # (cos, sin) of omega_i dt: a component's phase turn per step
+    ("wave_dir", f8, 2),                    # (cos, sin) of the waves' heading
+])
+SETTINGS = _record([                        # the env's arguments
+    ("dt", f8),                             # control period [s]
+    ("substeps", i8),                       # RK4 steps per control period
+    ("torque_limits", f8, 3),               # [N m]
+    ("reward_weights", f8, 3),              # tracking, velocity, effort
+    ("full_obs", np.bool_),                 # observe q and qd (False: encoders only, q)
+    ("qd_max", f8),                         # joint speed beyond which the state counts as diverged [rad/s]
+])
+FLOW = _record([                            # the water's motion during one step (held over the step)
+    ("v", f8, 3),                           # water velocity: current plus waves [m/s]
+    ("accelerating", np.bool_),             # a is not zero (waves): the Froude-Krylov force acts
+    ("a", f8, 3),                           # water acceleration (of the waves) [m/s^2]
+    ("lifting", np.bool_),                  # the vortex-induced lift acts
+    ("lift", f8, (2, N_STRIPS)),            # rho C_L r_k sin(phase): lift factor of each strip [kg/m^2]
+])
+STATE = _record([
+    ("x", f8, 6),                           # (q, qd) [rad, rad/s]
+    ("v", f8, 3),                           # ocean current (mean + Gauss-Markov) for the coming step [m/s]
+    ("k", i8),                              # step index
+    ("tau", f8, 3),                         # torque that acted during the last step, noise included [N m]
+    ("flow", FLOW),                         # the water's motion in the coming step
+    ("flow_last", FLOW),                    # ... and in the last step
+    ("lift_phase", f8, (2, N_STRIPS)),      # vortex-shedding phase of each strip at the coming step [rad]
+    ("wave_phase", f8, (N_WAVES, 2)),       # (cos, sin) of each wave component's phase, mid coming step
+])
+KEYS = _record([                            # keys of the counter-based streams drawn inside the kernel (streams.py)
+    ("current", u8),
+    ("torque", u8),
+    ("sensor", u8),
+])
+EPISODE = _record([
+    ("plant0", COEFFICIENTS),               # the true plant before the payload event
+    ("plant1", COEFFICIENTS),               # ... and from it on
+    ("nominal", COEFFICIENTS),              # the controllers' model (for the lumped disturbance)
+    ("task", TASK),
+    ("exo", EXO),
+    ("settings", SETTINGS),
+    ("state", STATE),
+    ("keys", KEYS),
+])
+
+# ---- the step record: the ground truth behind info (every field but "reward" is an info key) -----------------------
+STEP_RECORD = _record([
+    ("q", f8, 3), ("qd", f8, 3),            # true state [rad, rad/s]
+    ("q_ref", f8, 3), ("qd_ref", f8, 3), ("qdd_ref", f8, 3),
+    ("ee_pos", f8, 3), ("ee_ref", f8, 3),   # tip and desired tip [m]
+    ("current", f8, 3),                     # water velocity of the step that starts here [m/s]
+    ("tau_dis", f8, 3),                     # lumped disturbance, sign of eq. (10) [N m]
+    ("tau", f8, 3),                         # commanded torque of the step that ended here [N m]
+    ("reward_tracking", f8), ("reward_velocity", f8), ("reward_effort", f8),   # the reward's terms (<= 0)
+    ("reward", f8),
+    ("t", f8),                              # [s]
+    ("payload_mass", f8),                   # payload of the step that starts here [kg]
+])
+INFO_VECTORS = tuple(n for n in STEP_RECORD.names if STEP_RECORD.fields[n][0].shape == (3,))
+INFO_SCALARS = tuple(n for n in STEP_RECORD.names if STEP_RECORD.fields[n][0].shape == () and n != "reward")
+
+# ---- the observation (float32; ObsLayout reads it) -------------------------------------------------------------------
+_OBS_REFERENCE = [("q_ref", f4, 3), ("qd_ref", f4, 3), ("qdd_ref", f4, 3)]
+OBS_FULL = _record([("q", f4, 3), ("qd", f4, 3)] + _OBS_REFERENCE)       # measured q and qd, then the reference
+OBS_ENCODER = _record([("q", f4, 3)] + _OBS_REFERENCE)                   # encoders only: measured q
+
+
+def words(dtype: np.dtype) -> int:
+    """Size of a record of ``dtype`` in float64 words (the length of its buffer)."""
+    return dtype.itemsize // 8
+
+
+def new_buffer(dtype: np.dtype, n: int | None = None) -> np.ndarray:
+    """A zeroed float64 buffer for one record (shape (words,)) or n records (shape (n, words))."""
+    return np.zeros(words(dtype) if n is None else (n, words(dtype)))
+
+
+def field_slice(dtype: np.dtype, path: str, itemsize: int = 8) -> slice:
+    """The slice of field ``path`` (dotted for nested records: ``"state.x"``) in a flat buffer of ``dtype`` read as
+    items of ``itemsize`` bytes (8: the float64 buffers, 4: the float32 observation). The field must start and end
+    on item boundaries."""
+    offset = 0
+    sub = dtype
+    for name in path.split("."):
+        if sub.fields is None or name not in sub.fields:
+            raise KeyError(f"{path!r}: {name!r} is not a field of {sub}")
+        sub, at = sub.fields[name][:2]
+        offset += at
+    if offset % itemsize or sub.itemsize % itemsize:
+        raise ValueError(f"field {path!r} of {dtype} does not cover whole {itemsize}-byte items")
+    return slice(offset // itemsize, (offset + sub.itemsize) // itemsize)
