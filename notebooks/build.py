@@ -243,18 +243,17 @@ for name in policies:
     diverged_rows.append(f"| {name} | " + " | ".join(diverged) + " |")
 display(Markdown("**Breakdown scale**\\n\\n" + "\\n".join(broke_rows)))
 display(Markdown(f"**Diverged episodes** (of {SEEDS} per point)\\n\\n" + "\\n".join(diverged_rows)))"""),
-        md("## Reading (full mode: 30 seeds per point)\n\n"
-           "* **Ocean current**: up to 2× (a 0.5 m/s mean current) every controller tracks about as in calm "
-           "water; at 4× the errors grow several-fold and at 6× (1.5 m/s) every policy loses the path, as the drag "
-           "torques approach the actuator limits.\n"
-           "* **Parameter uncertainty** (heavier links, larger payloads): PID breaks down first (3×), since its "
-           "integral has to catch up after every pick-up; SMC, TSMC+DOB and the residual agent hold up to 4× and "
-           "break down at 6×, where the payload reaches several kilograms.\n"
-           "* **Sensor noise** up to 6× hardly changes the tracking error of any policy (TSMC+DOB: from about 2.3 "
-           "to 3 mrad); it shows in the torque fluctuation instead (notebook 01, README).\n"
-           "* The **plain PPO agent** is above 0.05 rad even without disturbances; the **residual agent** keeps "
-           "its lead over TSMC+DOB up to about 4× and meets the same limits beyond. The agents were trained on "
-           "the \"paper\" profile only."),
+        md("## Reading (full mode: 30 seeds per point)\n\n* **Ocean current**: up to 2× (a 0.5 m/s mean current) every "
+           "controller tracks about as in calm water; at 4× the errors grow several-fold and at 6× (1.5 m/s) every "
+           "policy loses the path, as the drag torques approach the actuator limits.\n* **Parameter uncertainty** "
+           "(heavier links, larger payloads): PID breaks down first (3×), since its integral has to catch up after every"
+           " pick-up; TSMC+DOB and the residual agent hold up to 4× and break down at 5×, SMC at 6×, where the payload "
+           "reaches several kilograms.\n* **Sensor noise** up to 6× hardly changes the tracking error of any policy "
+           "(TSMC+DOB: from 2.5 mrad without noise to 3.3 mrad at 6×); it shows in the torque fluctuation instead "
+           "(notebook 01, README).\n* The **plain PPO agent** is above 0.05 rad even without disturbances; the "
+           "**residual agent** keeps its lead over TSMC+DOB (about half its error at the paper's level, 0.8–0.9 of it at"
+           " 4×) until both break down (5–6×). The agents were trained on the \"paper\" profile only. No episode diverged "
+           "anywhere on the grid."),
     ],
 }
 

@@ -194,7 +194,7 @@ class _Spy:
 
     def __getattr__(self, name):
         self.read.append(name)
-        if name in ("plant", "_block", "_draw", "_keys"):
+        if name in ("plant", "_episode", "episode_spec", "_block", "_draw", "_keys"):
             raise AssertionError(f"controller read {name}")
         return getattr(self._env.unwrapped, name)
 

@@ -214,3 +214,11 @@ def test_the_cache_stamp_of_each_kernel_file_covers_all_of_them(tmp_path, monkey
         f.write("\n# a new field\n")
     monkeypatch.setattr(_kernel_stamp, "_stamp", None)
     assert _kernel_stamp.kernel_sources_stamp() != same
+
+
+def test_the_strip_count_of_the_layouts_is_the_gauss_rule_of_the_kernels():
+    from uwmanip_gym import _kernels as K
+    from uwmanip_gym.layouts import FLOW, N_STRIPS
+
+    assert N_STRIPS == len(K.GAUSS_X) == len(K.GAUSS_W)
+    assert FLOW.fields["lift"][0].shape == (2, N_STRIPS)

@@ -14,7 +14,6 @@ step, and must keep any state per row. Any other policy is run episode by episod
 from __future__ import annotations
 
 import sys
-from collections.abc import Container
 from typing import Any
 
 import gymnasium as gym
