@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from baselines.controller import Controller, validate_gains
-from baselines.tsmc_dob import DisturbanceObserver
+from baselines.tsmc_dob import ObserverRows
 
 __all__ = ["CTC", "CTCDOB", "CTCGains"]
 
@@ -64,21 +64,11 @@ class CTC(Controller):
         return np.einsum("nij,nj->ni", M, self.acceleration(parts)) + self.model.bias_torque(q, qd)
 
 
-class CTCDOB(CTC):
+class CTCDOB(ObserverRows, CTC):
     """CTC minus the disturbance estimate of TSMC+DOB's observer: tau = M (qdd_d + Kd edot + Kp e) + n - d_hat."""
 
     default_gains = CTC_DOB_GAINS
     name = "CTC+DOB"
-
-    def _reset_rows(self, rows: np.ndarray) -> None:
-        if getattr(self, "_dob", None) is None:
-            self._dob = DisturbanceObserver(self.gains.alpha, self.dt)
-        self._dob.reset_rows(self._n, rows)
-
-    @property
-    def disturbance_estimate(self) -> np.ndarray:
-        """The observer's current estimate d_hat of the lumped disturbance [N m], shape (N, 3)."""
-        return self._dob.estimate
 
     def torque(self, parts):
         q, qd = parts["q"], parts["qd"]

@@ -16,7 +16,7 @@ import numpy as np
 
 from baselines.controller import Controller, sig, validate_gains
 
-__all__ = ["DisturbanceObserver", "TSMCDOB", "TSMCDOBEq", "TSMCDOBGains"]
+__all__ = ["DisturbanceObserver", "ObserverRows", "TSMCDOB", "TSMCDOBEq", "TSMCDOBGains"]
 
 
 @dataclass(frozen=True)
@@ -120,12 +120,9 @@ class DisturbanceObserver:
         self._tau_prev = tau
 
 
-class TSMCDOB(Controller):
-    """TSMC (14)-(15) with the disturbance observer (11)-(13), on the nominal model only."""
-
-    gains_type = TSMCDOBGains
-    default_gains = TSMCDOB_GAINS
-    name = "TSMC+DOB"
+class ObserverRows:
+    """A controller's :class:`DisturbanceObserver` (gain ``gains.alpha``), its rows cleared with the controller's;
+    mixed in before the controller class (TSMC+DOB, CTC+DOB)."""
 
     def _reset_rows(self, rows: np.ndarray) -> None:
         if getattr(self, "_dob", None) is None:
@@ -136,6 +133,15 @@ class TSMCDOB(Controller):
     def disturbance_estimate(self) -> np.ndarray:
         """The observer's current estimate d_hat of the lumped disturbance [N m], shape (N, 3)."""
         return self._dob.estimate
+
+
+class TSMCDOB(ObserverRows, Controller):
+    """TSMC (14)-(15) with the disturbance observer (11)-(13), on the nominal model only."""
+
+    gains_type = TSMCDOBGains
+    default_gains = TSMCDOB_GAINS
+    name = "TSMC+DOB"
+
 
     def _nominal_terms(self, q, qd) -> np.ndarray:
         if not self.gains.nominal_terms:

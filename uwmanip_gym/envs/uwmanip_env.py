@@ -164,20 +164,8 @@ class UWManipEnv(gym.Env):
         self._trace: deque[np.ndarray] = deque(maxlen=TRACE_POINTS + 1)
         self._tip = np.zeros(3)
 
-    # Gymnasium's make() sets ``spec`` with max_episode_steps=None (no TimeLimit is registered: the env ends its
-    # episodes itself); fill in the env's own length, as read by SB3 and others.
     _spec = None
-
-    @property
-    def spec(self):
-        return self._spec
-
-    @spec.setter
-    def spec(self, value) -> None:
-        if value is not None and value.max_episode_steps is None:
-            value = copy.copy(value)
-            value.max_episode_steps = self.max_episode_steps
-        self._spec = value
+    spec = property(lambda self: self._spec, lambda self, value: _set_spec(self, value))
 
     # ---- construction helpers ---------------------------------------------------------------------------------
     def _resolve_task(self, task, path: str):
@@ -279,6 +267,15 @@ class UWManipEnv(gym.Env):
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+
+
+def _set_spec(env, value) -> None:
+    """Gymnasium's make() and make_vec() set ``spec`` with max_episode_steps=None (no TimeLimit is registered: the
+    env ends its episodes itself); fill in the env's own length, as read by SB3 and others (both envs use this)."""
+    if value is not None and value.max_episode_steps is None:
+        value = copy.copy(value)
+        value.max_episode_steps = env.max_episode_steps
+    env._spec = value
 
 
 def _checked_action(a: np.ndarray) -> np.ndarray:

@@ -6,7 +6,6 @@ so each sub-env's episode equals the single env's for the same seed, bit for bit
 
 from __future__ import annotations
 
-import copy
 from typing import Any
 
 import numpy as np
@@ -97,19 +96,8 @@ class UWManipVectorEnv(VectorEnv):
         self._all = np.ones(n, dtype=bool)
         self._started = False
 
-    # as UWManipEnv.spec: make_vec sets the registered spec (max_episode_steps None); fill in the episode length
     _spec = None
-
-    @property
-    def spec(self):
-        return self._spec
-
-    @spec.setter
-    def spec(self, value) -> None:
-        if value is not None and value.max_episode_steps is None:
-            value = copy.copy(value)
-            value.max_episode_steps = self.max_episode_steps
-        self._spec = value
+    spec = UWManipEnv.spec           # make_vec sets the registered spec: the episode length is filled in the same way
 
     # ---- episodes ---------------------------------------------------------------------------------------------
     def _start_episode(self, i: int, seed: int | None, rec: np.ndarray, obs: np.ndarray) -> None:
