@@ -187,7 +187,8 @@ def train_command(args: argparse.Namespace) -> int:
     env_id = args.env if args.env is not None or args.resume is not None else "UWManip-Track-v0"
     kwargs = dict(algo=args.algo, env_id=env_id, timesteps=args.timesteps, seed=args.seed, residual=args.residual,
                   hyperparams=args.hyperparams, runs_dir=args.runs_dir, tensorboard=args.tensorboard,
-                  eval_every=args.eval_every, resume=args.resume)
+                  eval_every=args.eval_every, resume=args.resume, name=args.name,
+                  env_kwargs={"randomize": True} if args.randomize else None)
     try:                                           # every check before anything is trained or created
         plan = plan_run(**kwargs)
         if args.export is not None:
@@ -201,9 +202,12 @@ def train_command(args: argparse.Namespace) -> int:
         print(f"uwmanip train: {exc}", file=sys.stderr)
         return 130
     meta = json.loads((run / "run.json").read_text())
-    best = max(meta["eval_history"], key=lambda h: h["return"])
-    print(f"run {run}: {meta['timesteps']} steps in {meta['wall_time_s']:.0f} s; best validation return "
-          f"{best['return']:.2f} (joint RMSE {best['joint_rmse']:.4g} rad) at {best['timesteps']} steps")
+    # best/ holds the first evaluation of the highest training return (the env's return without a training reward)
+    best = max(meta["eval_history"], key=lambda h: h.get("train_return", h["return"]))
+    what = "training return" if "train_return" in best and best["train_return"] != best["return"] else "return"
+    print(f"run {run}: {meta['timesteps']} steps in {meta['wall_time_s']:.0f} s; best validation {what} "
+          f"{best.get('train_return', best['return']):.2f} (joint RMSE {best['joint_rmse']:.4g} rad, torque "
+          f"fluctuation {best.get('torque_fluctuation', float('nan')):.3g} N m) at {best['timesteps']} steps")
     if args.export is not None:
         try:
             dst = export_policy(run / "best", args.export, {
@@ -266,6 +270,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="train a residual agent on top of this controller (TSMC+DOB, PID, ...); hyperparameters "
                         "then come from <algo>_residual.yml")
     t.add_argument("--hyperparams", default=None, help="a YAML file in rl-zoo3's layout instead of the default")
+    t.add_argument("--randomize", action="store_true",
+                   help="train and validate on random tasks (random paths for tracking, random start and goal for "
+                        "positioning): the env's randomize=True")
+    t.add_argument("--name", default=None,
+                   help="the agent's name (default: the algorithm, e.g. ppo, or ppo-residual-tsmc+dob): the run "
+                        "folder's and, with --export, the key (env_id, name) it ships under, e.g. ppo-smooth")
     t.add_argument("--runs-dir", default="runs", help="where runs go (default: runs)")
     t.add_argument("--tensorboard", action="store_true", help="write TensorBoard logs into the run folder")
     t.add_argument("--eval-every", type=int, default=None,

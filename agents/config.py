@@ -20,7 +20,10 @@ __all__ = ["CONFIG_TYPES", "HYPERPARAMS_DIR", "PPOConfig", "SACConfig", "TD3Conf
 HYPERPARAMS_DIR = Path(__file__).parent / "hyperparams"
 RESIDUAL_WRAPPER = "agents.residual.ResidualWrapper"
 FEATURES_WRAPPER = "agents.features.ErrorFeaturesWrapper"
-KNOWN_WRAPPERS = (RESIDUAL_WRAPPER, FEATURES_WRAPPER)
+TASK_FEATURES_WRAPPER = "agents.features.TaskScaledFeaturesWrapper"
+REWARD_WRAPPER = "agents.rewards.TrainingRewardWrapper"
+LOWPASS_WRAPPER = "agents.action_filter.LowPassActionWrapper"
+KNOWN_WRAPPERS = (RESIDUAL_WRAPPER, FEATURES_WRAPPER, TASK_FEATURES_WRAPPER, REWARD_WRAPPER, LOWPASS_WRAPPER)
 
 
 @dataclass(frozen=True)
@@ -34,8 +37,11 @@ class TrainConfig:
         normalize: VecNormalize: False, True, or an rl-zoo3 string such as "dict(norm_obs=True, norm_reward=False)".
         policy_kwargs: an rl-zoo3 string such as "dict(net_arch=[64, 64])".
         env_wrapper: rl-zoo3 wrapper spec (a name, a {name: kwargs} dict, or a list of them); known here:
-            ``agents.residual.ResidualWrapper`` (kwargs controller, scale) and
-            ``agents.features.ErrorFeaturesWrapper`` (no kwargs).
+            ``agents.residual.ResidualWrapper`` (kwargs controller, scale),
+            ``agents.features.ErrorFeaturesWrapper`` (no kwargs) or
+            ``agents.features.TaskScaledFeaturesWrapper`` (kwargs: the scales of agents.features.FeatureMap),
+            ``agents.rewards.TrainingRewardWrapper`` (kwargs: agents.rewards.TrainingReward's) and
+            ``agents.action_filter.LowPassActionWrapper`` (kwarg alpha).
     """
 
     n_timesteps: int
@@ -69,10 +75,20 @@ class TrainConfig:
         specs = self.env_wrapper if isinstance(self.env_wrapper, list) else [self.env_wrapper]
         out = {}
         for spec in specs:
+            if not isinstance(spec, (str, dict)) or (isinstance(spec, dict) and len(spec) != 1):
+                raise ValueError(f"env_wrapper entries must each be a wrapper name or {{name: kwargs}} with one "
+                                 f"name, got {spec!r}: list several wrappers one per '- ' line (check the "
+                                 "indentation)")
             name, kwargs = (spec, {}) if isinstance(spec, str) else next(iter(spec.items()))
             if name not in KNOWN_WRAPPERS:
                 raise ValueError(f"unsupported env_wrapper {name!r}; known: {list(KNOWN_WRAPPERS)}")
             out[name] = dict(kwargs or {})
+        if LOWPASS_WRAPPER in out and RESIDUAL_WRAPPER in out:
+            raise ValueError(f"env_wrapper: {LOWPASS_WRAPPER} filters a plain agent's action; it does not go with "
+                             f"{RESIDUAL_WRAPPER}")
+        if FEATURES_WRAPPER in out and TASK_FEATURES_WRAPPER in out:
+            raise ValueError(f"env_wrapper: {FEATURES_WRAPPER} and {TASK_FEATURES_WRAPPER} are two feature maps; "
+                             "give one")
         return out
 
     def residual(self) -> dict[str, Any] | None:
@@ -80,7 +96,40 @@ class TrainConfig:
         return self.wrappers().get(RESIDUAL_WRAPPER)
 
     def error_features(self) -> bool:
-        return FEATURES_WRAPPER in self.wrappers()
+        return self.feature_map() is not None
+
+    def feature_map(self):
+        """The agents.features.FeatureMap the agent sees, or None for the raw observation."""
+        from agents.features import FeatureMap
+
+        wrappers = self.wrappers()
+        if FEATURES_WRAPPER in wrappers:
+            if wrappers[FEATURES_WRAPPER]:
+                raise ValueError(f"{FEATURES_WRAPPER} takes no arguments, got {wrappers[FEATURES_WRAPPER]}")
+            return FeatureMap()
+        if TASK_FEATURES_WRAPPER in wrappers:
+            return FeatureMap("task_scaled", **wrappers[TASK_FEATURES_WRAPPER])
+        return None
+
+    def action_filter(self) -> float | None:
+        """The low-pass action's alpha (agents/action_filter.py), or None without the filter."""
+        from agents.action_filter import check_alpha
+
+        wrappers = self.wrappers()
+        if LOWPASS_WRAPPER not in wrappers:
+            return None
+        kwargs = dict(wrappers[LOWPASS_WRAPPER])
+        unknown = sorted(set(kwargs) - {"alpha"})
+        if unknown:
+            raise ValueError(f"{LOWPASS_WRAPPER}: unknown arguments {unknown}; known: ['alpha']")
+        return check_alpha(kwargs.get("alpha", 0.3))
+
+    def training_reward(self):
+        """The agents.rewards.TrainingReward the agent trains on, or None for the env's reward."""
+        from agents.rewards import TrainingReward
+
+        wrappers = self.wrappers()
+        return TrainingReward.from_kwargs(wrappers[REWARD_WRAPPER]) if REWARD_WRAPPER in wrappers else None
 
 
 @dataclass(frozen=True)
@@ -139,12 +188,41 @@ class PPOConfig(TrainConfig):
 CONFIG_TYPES: dict[str, type[TrainConfig]] = {"sac": SACConfig, "td3": TD3Config, "ppo": PPOConfig}
 
 
-def _eval_dict(text: str, name: str) -> dict[str, Any]:
-    """rl-zoo3 writes dicts as Python expressions ("dict(net_arch=[64, 64])"); allow only dict/list literals."""
+def _literal(node, text: str, name: str) -> Any:
+    """The value of an rl-zoo3 expression node: literals, lists, tuples, {...} and dict(key=value, ...)."""
+    import ast
+
+    if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == "dict" \
+            and not node.args and all(k.arg is not None for k in node.keywords):
+        keys = [k.arg for k in node.keywords]
+        repeated = sorted({k for k in keys if keys.count(k) > 1})
+        if repeated:
+            raise ValueError(f"cannot parse {name}={text!r}: keyword {repeated} repeated")
+        return {k.arg: _literal(k.value, text, name) for k in node.keywords}
+    if isinstance(node, (ast.List, ast.Tuple)):
+        values = [_literal(v, text, name) for v in node.elts]
+        return values if isinstance(node, ast.List) else tuple(values)
     try:
-        value = eval(text, {"__builtins__": {}}, {"dict": dict, "list": list, "True": True, "False": False})
-    except Exception as exc:  # noqa: BLE001 - re-raised with the offending text
+        if isinstance(node, ast.Dict) and None not in node.keys:
+            return {_literal(k, text, name): _literal(v, text, name) for k, v in zip(node.keys, node.values)}
+        return ast.literal_eval(node)
+    except TypeError as exc:                       # e.g. {[1]: 2}: an unhashable key
         raise ValueError(f"cannot parse {name}={text!r}: {exc}") from None
+    except ValueError:
+        raise ValueError(f"cannot parse {name}={text!r}: only numbers, strings, True/False/None, lists, tuples "
+                         f"and dict(...) are allowed, got {ast.unparse(node)!r}") from None
+
+
+def _eval_dict(text: str, name: str) -> dict[str, Any]:
+    """rl-zoo3 writes dicts as Python expressions ("dict(net_arch=[64, 64])"); read them as literals only
+    (parsed, never evaluated)."""
+    import ast
+
+    try:
+        tree = ast.parse(text.strip(), mode="eval")
+    except SyntaxError as exc:
+        raise ValueError(f"cannot parse {name}={text!r}: {exc.msg}") from None
+    value = _literal(tree.body, text, name)
     if not isinstance(value, dict):
         raise ValueError(f"{name} must evaluate to a dict, got {value!r}")
     return value
@@ -193,7 +271,14 @@ def load_config(algo: str, env_id: str, path: str | Path | None = None) -> Train
                          f"(known: {sorted(known)})")
     if "n_timesteps" not in entry:
         raise ValueError(f"{path} [{env_id}]: n_timesteps is required")
-    return cls(**{k: _coerce(v, hints[k], k) for k, v in entry.items()})
+    config = cls(**{k: _coerce(v, hints[k], k) for k, v in entry.items()})
+    try:                                   # the wrappers' arguments are checked now, not when training starts
+        config.feature_map()
+        config.training_reward()
+        config.action_filter()
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{path} [{env_id}]: env_wrapper: {exc}") from None
+    return config
 
 
 def to_yaml(config: TrainConfig, env_id: str) -> str:

@@ -1,11 +1,26 @@
-"""Observation features for the agents: the tracking errors next to the raw observation.
+"""Observation features for the agents: what the network sees, computed from the raw observation.
 
-The raw observation holds q, qd and the reference; an MLP can form e = q_ref - q itself, but precise tracking
-needs it to resolve small differences of large, separately normalised inputs. Appending e and edot (computed
-with the env's ObsLayout, never by hard-coded indices) makes the agent's job a regulation problem.
+Two feature maps, both computed with the env's ObsLayout (never hard-coded indices):
+
+* ``"errors"`` (:func:`error_features`, :class:`ErrorFeaturesWrapper`): the raw observation with the tracking
+  errors e = q_ref - q and edot = qd_ref - qd appended. An MLP can form e itself, but precise tracking needs it to
+  resolve small differences of large inputs. Used with VecNormalize's running statistics.
+* ``"task_scaled"`` (:func:`task_scaled_features`, :class:`TaskScaledFeaturesWrapper`): fixed scales of the
+  task instead of running statistics: ``[obs * obs_scale, tanh(e / e_fine), tanh(e / e_coarse),
+  tanh(edot / rate_scale)]`` with (0.5, 0.01 rad, 0.1 rad, 0.1 rad/s) by default. VecNormalize's
+  RunningMeanStd never forgets the large errors of the first, falling episodes, so later a 10 mrad error reaches
+  the network as about 0.02; the tanh of e / 0.01 rad puts it at 0.76, and the coarse copy keeps large errors
+  apart. Meant for training without observation normalisation (``normalize: dict(norm_obs=False, ...)``).
+
+Encoder-only observations have no qd: edot is then the reference rate qd_ref (as before).
 """
 
 from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any, Mapping
 
 import gymnasium as gym
 import numpy as np
@@ -14,28 +29,106 @@ from stable_baselines3.common.vec_env import VecEnvWrapper
 
 from uwmanip_gym import ObsLayout
 
-__all__ = ["ErrorFeatures", "ErrorFeaturesWrapper", "error_features"]
+__all__ = ["FEATURE_KINDS", "ErrorFeatures", "ErrorFeaturesWrapper", "FeatureMap", "TaskScaledFeaturesWrapper",
+           "error_features", "task_scaled_features"]
+
+FEATURE_KINDS = ("errors", "task_scaled")
+
+
+def _errors(obs: np.ndarray, layout: ObsLayout) -> tuple[np.ndarray, np.ndarray]:
+    e = obs[..., layout.slice("q_ref")] - obs[..., layout.slice("q")]
+    rate = obs[..., layout.slice("qd_ref")]
+    edot = rate - obs[..., layout.slice("qd")] if "qd" in layout.fields else rate
+    return e, edot
 
 
 def error_features(obs: np.ndarray, layout: ObsLayout) -> np.ndarray:
     """[obs, q_ref - q, qd_ref - qd] (qd_ref alone in encoder-only mode), float32, shape (..., size + 6)."""
     obs = np.asarray(obs, dtype=np.float32)
-    e = obs[..., layout.slice("q_ref")] - obs[..., layout.slice("q")]
-    rate = obs[..., layout.slice("qd_ref")]
-    edot = rate - obs[..., layout.slice("qd")] if "qd" in layout.fields else rate
+    e, edot = _errors(obs, layout)
     return np.concatenate([obs, e, edot], axis=-1)
 
 
-class ErrorFeatures(VecEnvWrapper):
-    """Appends the tracking errors to a VecEnv's observations (see :func:`error_features`)."""
+def task_scaled_features(obs: np.ndarray, layout: ObsLayout, obs_scale: float = 0.5, e_fine: float = 0.01,
+                         e_coarse: float = 0.1, rate_scale: float = 0.1) -> np.ndarray:
+    """[obs * obs_scale, tanh(e / e_fine), tanh(e / e_coarse), tanh(edot / rate_scale)], float32, shape
+    (..., size + 9); every entry is bounded by the observation's range times obs_scale, or by 1."""
+    obs = np.asarray(obs, dtype=np.float32)
+    e, edot = _errors(obs, layout)
+    return np.concatenate([obs * np.float32(obs_scale), np.tanh(e / np.float32(e_fine)),
+                           np.tanh(e / np.float32(e_coarse)), np.tanh(edot / np.float32(rate_scale))], axis=-1)
 
-    def __init__(self, venv, layout: ObsLayout):
+
+def _positive(name: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
+            or not (math.isfinite(value) and value > 0):
+        raise ValueError(f"feature {name} must be a number > 0, got {value!r}")
+    return float(value)
+
+
+@dataclass(frozen=True)
+class FeatureMap:
+    """One of the feature maps (see the module docstring), with its scales (``task_scaled`` only).
+
+    ``FeatureMap()`` is the error features; ``FeatureMap("task_scaled", e_fine=0.005)`` the task-scaled ones.
+    """
+
+    kind: str = "errors"
+    obs_scale: float = 0.5
+    e_fine: float = 0.01
+    e_coarse: float = 0.1
+    rate_scale: float = 0.1
+
+    def __post_init__(self):
+        if self.kind not in FEATURE_KINDS:
+            raise ValueError(f"feature kind must be one of {list(FEATURE_KINDS)}, got {self.kind!r}")
+        for f in dataclasses.fields(self)[1:]:
+            object.__setattr__(self, f.name, _positive(f.name, getattr(self, f.name)))
+        if self.kind == "errors" and any(getattr(self, f.name) != f.default for f in dataclasses.fields(self)[1:]):
+            raise ValueError("the error features have no scales; give them to kind='task_scaled'")
+
+    @classmethod
+    def from_json(cls, value: Any) -> "FeatureMap | None":
+        """policy.json's ``features``: false/null (none), true (the error features, older agents) or a dict."""
+        if value is None or value is False:
+            return None
+        if value is True:
+            return cls()
+        if isinstance(value, Mapping):
+            known = {f.name for f in dataclasses.fields(cls)}
+            unknown = sorted(set(value) - known)
+            if unknown:
+                raise ValueError(f"features: unknown keys {unknown}; known: {sorted(known)}")
+            return cls(**value)
+        raise ValueError(f"features must be true, false or a mapping, got {value!r}")
+
+    def to_json(self) -> bool | dict[str, Any]:
+        return True if self.kind == "errors" else dataclasses.asdict(self)
+
+    def extra(self) -> int:
+        """How many values the map appends to the observation."""
+        return 6 if self.kind == "errors" else 9
+
+    def __call__(self, obs: np.ndarray, layout: ObsLayout) -> np.ndarray:
+        if self.kind == "errors":
+            return error_features(obs, layout)
+        return task_scaled_features(obs, layout, self.obs_scale, self.e_fine, self.e_coarse, self.rate_scale)
+
+    def space(self, layout: ObsLayout) -> spaces.Box:
+        low = np.full(layout.size + self.extra(), -np.inf, dtype=np.float32)
+        return spaces.Box(low, -low, dtype=np.float32)
+
+
+class ErrorFeatures(VecEnvWrapper):
+    """Applies a feature map (default: the error features) to a VecEnv's observations."""
+
+    def __init__(self, venv, layout: ObsLayout, features: FeatureMap | None = None):
         self.layout = layout
-        low = np.full(layout.size + 6, -np.inf, dtype=np.float32)
-        super().__init__(venv, observation_space=spaces.Box(low, -low, dtype=np.float32))
+        self.features = features or FeatureMap()
+        super().__init__(venv, observation_space=self.features.space(layout))
 
     def reset(self):
-        return error_features(self.venv.reset(), self.layout)
+        return self.features(self.venv.reset(), self.layout)
 
     def step_async(self, actions) -> None:
         self.venv.step_async(actions)
@@ -44,18 +137,28 @@ class ErrorFeatures(VecEnvWrapper):
         obs, rewards, dones, infos = self.venv.step_wait()
         for i in np.nonzero(dones)[0]:
             if "terminal_observation" in infos[i]:
-                infos[i]["terminal_observation"] = error_features(infos[i]["terminal_observation"], self.layout)
-        return error_features(obs, self.layout), rewards, dones, infos
+                infos[i]["terminal_observation"] = self.features(infos[i]["terminal_observation"], self.layout)
+        return self.features(obs, self.layout), rewards, dones, infos
 
 
 class ErrorFeaturesWrapper(gym.ObservationWrapper):
     """The single-env version (for rl-zoo3's ``env_wrapper``): observations with the tracking errors appended."""
 
+    features = FeatureMap()
+
     def __init__(self, env: gym.Env):
         super().__init__(env)
         self.layout = env.unwrapped.obs_layout
-        low = np.full(self.layout.size + 6, -np.inf, dtype=np.float32)
-        self.observation_space = spaces.Box(low, -low, dtype=np.float32)
+        self.observation_space = self.features.space(self.layout)
 
     def observation(self, observation):
-        return error_features(observation, self.layout)
+        return self.features(observation, self.layout)
+
+
+class TaskScaledFeaturesWrapper(ErrorFeaturesWrapper):
+    """The task-scaled features of one env (rl-zoo3's ``env_wrapper``: ``{agents.features.TaskScaledFeaturesWrapper:
+    {e_fine: 0.01}}``); keyword arguments are FeatureMap's scales."""
+
+    def __init__(self, env: gym.Env, **scales):
+        self.features = FeatureMap("task_scaled", **scales)
+        super().__init__(env)

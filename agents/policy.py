@@ -13,12 +13,13 @@ from typing import Any
 import numpy as np
 from stable_baselines3 import PPO, SAC, TD3
 
-from agents.features import error_features
+from agents.action_filter import LowPass
+from agents.features import FeatureMap
 from agents.residual import combine, make_controller
 from baselines.controller import require_finite
 from uwmanip_gym import ObsLayout
 
-__all__ = ["ALGORITHMS", "AgentPolicy", "double_precision"]
+__all__ = ["ALGORITHMS", "AgentPolicy", "InferenceModel", "double_precision"]
 
 ALGORITHMS = {"sac": SAC, "td3": TD3, "ppo": PPO}
 META_FILE = "policy.json"
@@ -45,12 +46,75 @@ def double_precision(policy):
     return policy64
 
 
-def _trained_layout(model, features: bool) -> ObsLayout | None:
-    """The observation layout whose size matches the model's input (less the 6 error features), if any."""
+class _NoOptimizer:
+    """Stands in for the optimiser an SB3 policy builds: an inference-only policy is never trained (and building
+    torch's Adam imports torch._dynamo, about a second per process)."""
+
+    def __init__(self, params, **kwargs):
+        self.param_groups: list = []
+
+    def state_dict(self) -> dict:
+        return {}
+
+    def load_state_dict(self, state) -> None:
+        pass
+
+    def zero_grad(self, set_to_none: bool = True) -> None:
+        pass
+
+    def step(self, closure=None):
+        raise RuntimeError("this policy was loaded for inference only (AgentPolicy.load(..., trainable=True) "
+                           "loads the whole SB3 model)")
+
+
+class InferenceModel:
+    """An SB3 ``model.zip`` loaded for acting: the policy network with its weights, the spaces, and ``save``
+    (a copy of the file it came from); no optimiser, replay buffer or environment.
+
+    Attributes:
+        policy: the SB3 policy (weights loaded, evaluation mode).
+        observation_space, action_space: the model's spaces.
+        path: the model file.
+    """
+
+    batched = True
+
+    def __init__(self, path: str | Path):
+        import inspect
+
+        from stable_baselines3.common.save_util import load_from_zip_file
+
+        self.path = Path(path)
+        data, params, _ = load_from_zip_file(self.path, device="cpu")
+        if data is None or "policy" not in (params or {}):
+            raise ValueError(f"{self.path} is not an SB3 model (no data or policy weights)")
+        cls = data["policy_class"]
+        kwargs = dict(data.get("policy_kwargs") or {})
+        if "use_sde" in data and "use_sde" not in kwargs and "use_sde" in inspect.signature(cls).parameters:
+            kwargs["use_sde"] = data["use_sde"]                   # what on-policy algorithms add themselves
+        kwargs["optimizer_class"] = _NoOptimizer
+        kwargs.pop("optimizer_kwargs", None)
+        self.observation_space, self.action_space = data["observation_space"], data["action_space"]
+        self.policy = cls(self.observation_space, self.action_space, lambda _: 0.0, **kwargs)
+        self.policy.load_state_dict(params["policy"])
+        self.policy.set_training_mode(False)
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = False):
+        return self.policy.predict(observation, state, episode_start, deterministic)
+
+    def save(self, path: str | Path, exclude=None) -> None:
+        import shutil
+
+        shutil.copyfile(self.path, path)
+
+
+def _trained_layout(model, features: FeatureMap | None, filtered: bool = False) -> ObsLayout | None:
+    """The observation layout whose size matches the model's input (less what the feature map and the low-pass
+    action add), if any."""
     space = getattr(model, "observation_space", None)
     if space is None or space.shape is None or len(space.shape) != 1:
         return None
-    size = space.shape[0] - (6 if features else 0)
+    size = space.shape[0] - (features.extra() if features is not None else 0) - (3 if filtered else 0)
     return next((layout for layout in (ObsLayout(False), ObsLayout(True)) if layout.size == size), None)
 
 
@@ -69,7 +133,9 @@ class AgentPolicy:
         residual: (controller name, scale) for a residual agent, or None.
         design: the env (or ``env.unwrapped``) whose design data (nominal model, observation layout) the
             residual controller and the error features use.
-        features: the agent sees :func:`agents.features.error_features` of the observation.
+        features: the :class:`agents.features.FeatureMap` the agent sees (True: the error features), or
+            None/False for the raw observation.
+        action_filter: the low-pass action's alpha (agents/action_filter.py; its state is kept per row), or None.
     """
 
     batched = True          # predict takes (N, obs) batches; the residual controller keeps per-row state
@@ -79,13 +145,16 @@ class AgentPolicy:
 
     def __init__(self, model, obs_rms: tuple[np.ndarray, np.ndarray] | None = None, clip_obs: float = 10.0,
                  epsilon: float = 1e-8, residual: tuple[str, float] | None = None, design=None,
-                 features: bool = False):
+                 features: FeatureMap | bool | None = False, action_filter: float | None = None):
         self.model = model
-        self.features = features
+        if action_filter is not None and residual is not None:
+            raise ValueError("the low-pass action filters a plain agent's action, not a residual agent's")
+        self.low_pass = LowPass(action_filter) if action_filter is not None else None
+        self.features = FeatureMap.from_json(features) if not isinstance(features, FeatureMap) else features
         self.layout = getattr(getattr(design, "unwrapped", design), "obs_layout", None)
-        if features and self.layout is None:
-            raise ValueError("error features need the env's observation layout (design=env)")
-        self.expected_layout = _trained_layout(model, features)
+        if self.features is not None and self.layout is None:
+            raise ValueError("the agent's features need the env's observation layout (design=env)")
+        self.expected_layout = _trained_layout(model, self.features, self.low_pass is not None)
         if self.layout is not None and self.expected_layout is not None and self.layout != self.expected_layout:
             raise ValueError(f"this agent was trained on {_describe(self.expected_layout)}, but the env gives "
                              f"{_describe(self.layout)}: make the env with "
@@ -133,6 +202,8 @@ class AgentPolicy:
     def reset(self) -> None:
         if self.controller is not None:
             self.controller.reset()
+        if self.low_pass is not None:
+            self.low_pass.reset()
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         obs = np.asarray(observation, dtype=np.float32)
@@ -144,8 +215,16 @@ class AgentPolicy:
             require_finite(expected.unpack(obs))
         elif not np.all(np.isfinite(obs)):
             raise ValueError(f"observation must be finite; got NaN or inf in {obs.tolist()}")
-        x = error_features(obs, self.layout) if self.features else obs
-        action = self._act(self.normalize(x), deterministic)
+        x = self.features(obs, self.layout) if self.features is not None else obs
+        if self.low_pass is not None:
+            rows = np.atleast_2d(x)
+            previous = self.low_pass.start(rows.shape[0], episode_start)
+            u = self._act(self.normalize(np.concatenate([rows, previous.astype(np.float32)], axis=-1)),
+                          deterministic)
+            action = self.low_pass.apply(u)
+            action = action[0] if np.ndim(x) == 1 else action
+        else:
+            action = self._act(self.normalize(x), deterministic)
         if self.controller is not None:
             a_ctrl, _ = self.controller.predict(obs, episode_start=episode_start)
             action = combine(a_ctrl, action, self.residual[1])
@@ -158,17 +237,22 @@ class AgentPolicy:
         folder.mkdir(parents=True, exist_ok=True)
         self.model.save(folder / "model.zip", exclude=["replay_buffer", "rollout_buffer"])
         meta = {"algo": algo, "residual": list(self.residual) if self.residual else None,
-                "features": self.features, "clip_obs": self.clip_obs, "epsilon": self.epsilon,
+                "features": self.features.to_json() if self.features is not None else False,
+                "clip_obs": self.clip_obs, "epsilon": self.epsilon,
+                "action_filter": self.low_pass.alpha if self.low_pass is not None else None,
                 "normalized_obs": self.obs_rms is not None, **(extra or {})}
         if self.obs_rms is not None:
             np.savez(folder / "obs_rms.npz", mean=self.obs_rms[0], var=self.obs_rms[1])
         (folder / META_FILE).write_text(json.dumps(meta, indent=1))
 
     @classmethod
-    def load(cls, folder: str | Path, design=None) -> "AgentPolicy":
+    def load(cls, folder: str | Path, design=None, trainable: bool = False) -> "AgentPolicy":
+        """The agent in ``folder``; its ``model`` is the whole SB3 algorithm with ``trainable=True``, else an
+        :class:`InferenceModel` (the policy network alone, which is all acting needs, and loads faster)."""
         folder = Path(folder)
         meta = json.loads((folder / META_FILE).read_text())
-        model = ALGORITHMS[meta["algo"]].load(folder / "model.zip", device="cpu")
+        model = ALGORITHMS[meta["algo"]].load(folder / "model.zip", device="cpu") if trainable \
+            else InferenceModel(folder / "model.zip")
         obs_rms = None
         if meta.get("normalized_obs") and not (folder / "obs_rms.npz").exists():   # never act unnormalised
             raise FileNotFoundError(f"{folder / 'obs_rms.npz'} is missing: the agent was trained on normalised "
@@ -178,6 +262,6 @@ class AgentPolicy:
                 obs_rms = (z["mean"], z["var"])
         residual = tuple(meta["residual"]) if meta["residual"] else None
         policy = cls(model, obs_rms, meta["clip_obs"], meta["epsilon"], residual, design,
-                     meta.get("features", False))
+                     meta.get("features", False), meta.get("action_filter"))
         policy.meta = meta
         return policy

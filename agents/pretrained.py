@@ -15,8 +15,8 @@ import warnings
 from collections.abc import Iterator, Mapping
 from pathlib import Path
 
-__all__ = ["AGENT_FILES", "PRETRAINED", "PRETRAINED_DIR", "SHIPPED_AGENTS", "MissingAgentError", "PretrainedAgents",
-           "display_name", "load_pretrained"]
+__all__ = ["AGENT_FILES", "PRETRAINED", "PRETRAINED_DIR", "SHIPPED_AGENTS", "UNNORMALISED_AGENTS", "MissingAgentError",
+           "PretrainedAgents", "display_name", "load_pretrained", "shipped_files"]
 
 PRETRAINED_DIR = Path(__file__).parent / "pretrained"
 
@@ -24,10 +24,21 @@ PRETRAINED_DIR = Path(__file__).parent / "pretrained"
 # here and to pyproject's package-data patterns (tests/test_packaging.py checks both against the folders).
 SHIPPED_AGENTS: dict[str, tuple[str, str]] = {
     "track_ppo": ("UWManip-Track-v0", "ppo"),
+    "track_ppo_smooth": ("UWManip-Track-v0", "ppo-smooth"),
     "track_ppo_residual_tsmc": ("UWManip-Track-v0", "ppo-residual-tsmc+dob"),
+    "position_ppo": ("UWManip-Position-v0", "ppo"),
     "position_ppo_residual_tsmc": ("UWManip-Position-v0", "ppo-residual-tsmc+dob"),
 }
-AGENT_FILES = ("model.zip", "obs_rms.npz", "policy.json")     # every shipped agent normalises its observations
+AGENT_FILES = ("model.zip", "obs_rms.npz", "policy.json")
+# the shipped agents that act on their features without observation statistics (no obs_rms.npz)
+UNNORMALISED_AGENTS: frozenset[str] = frozenset({"track_ppo", "track_ppo_smooth", "position_ppo"})
+
+
+def shipped_files(folder_name: str) -> tuple[str, ...]:
+    """The files a shipped agent's folder holds (AGENT_FILES, less obs_rms.npz for an unnormalised agent)."""
+    if folder_name in UNNORMALISED_AGENTS:
+        return tuple(f for f in AGENT_FILES if f != "obs_rms.npz")
+    return AGENT_FILES
 
 
 class MissingAgentError(FileNotFoundError):
@@ -36,7 +47,7 @@ class MissingAgentError(FileNotFoundError):
 
 def _check_folder(folder: Path, key: tuple[str, str]) -> Path:
     """``folder`` if it holds a complete agent whose policy.json names ``key``, else MissingAgentError."""
-    missing = [name for name in AGENT_FILES if not (folder / name).is_file()]
+    missing = [name for name in shipped_files(folder.name) if not (folder / name).is_file()]
     if missing:
         what = "folder" if not folder.is_dir() else ", ".join(missing)
         raise MissingAgentError(
@@ -98,11 +109,12 @@ PRETRAINED = PretrainedAgents(PRETRAINED_DIR, SHIPPED_AGENTS)
 
 
 def display_name(algo: str) -> str:
-    """"ppo" -> "PPO", "sac-residual-tsmc+dob" -> "SAC+res(TSMC+DOB)"."""
+    """"ppo" -> "PPO", "ppo-smooth" -> "PPO-smooth", "sac-residual-tsmc+dob" -> "SAC+res(TSMC+DOB)"."""
     if "-residual-" in algo:
         base, controller = algo.split("-residual-", 1)
         return f"{base.upper()}+res({controller.upper()})"
-    return algo.upper()
+    base, sep, variant = algo.partition("-")
+    return base.upper() + sep + variant
 
 
 def load_pretrained(env_id: str, algo: str, env=None):

@@ -49,7 +49,6 @@ import sys
 import tempfile
 import threading
 import time
-import uuid
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Callable
@@ -60,10 +59,15 @@ from stable_baselines3.common.noise import NormalActionNoise
 from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
+from agents.action_filter import LowPassActionVecEnv
 from agents.config import HYPERPARAMS_DIR, TrainConfig, load_config, to_yaml
+from agents.export import EXPORT_FILES, check_export, export_policy
 from agents.features import ErrorFeatures
+from agents.rewards import TrainingRewardVecEnv
 from agents.policy import ALGORITHMS, AgentPolicy
 from agents.residual import ResidualVecEnv
+from agents.runs import (CHECKPOINT, RUN_FILE, finite_or_none, make_run_dir, save_checkpoint, save_policy_dir,
+                         swap_dir, write_meta)
 from agents.vec_env import make_sb3_vec_env
 from baselines import CONTROLLERS
 from uwmanip_gym import ENV_IDS
@@ -79,11 +83,7 @@ __all__ = ["EXPORT_FILES", "TRAIN_SEED_BASE", "VALIDATION_SEEDS", "RunPlan", "Tr
 TRAIN_SEED_BASE = 1_000_000
 VALIDATION_SEEDS = tuple(range(900, 905))
 EVALUATIONS_PER_RUN = 10
-RUN_FILE = "run.json"
-CHECKPOINT = "checkpoint"
-# What an exported agent folder holds; export replaces these files and nothing else.
-EXPORT_FILES = ("model.zip", "obs_rms.npz", "policy.json")
-EXPORT_NAME = re.compile(r"[a-z0-9][a-z0-9_]*")
+AGENT_NAME = re.compile(r"[a-z0-9][a-z0-9+._-]*")
 
 
 def algo_name(algo: str, residual: str | None) -> str:
@@ -219,7 +219,7 @@ def plan_run(algo: str | None = None, env_id: str | None = None, timesteps: int 
              seed: int | None = None, residual: str | None = None, hyperparams: str | Path | None = None,
              runs_dir: str | Path = "runs", tensorboard: bool = False, eval_every: int | None = None,
              eval_seeds=None, env_kwargs: dict[str, Any] | None = None,
-             resume: str | Path | None = None) -> RunPlan:
+             resume: str | Path | None = None, name: str | None = None) -> RunPlan:
     """Check the arguments of :func:`train` (same meaning) and resolve the run, without creating anything.
 
     Raises:
@@ -241,7 +241,12 @@ def plan_run(algo: str | None = None, env_id: str | None = None, timesteps: int 
         except (TypeError, ValueError) as exc:
             raise ValueError(f"env_kwargs must be JSON values (numbers, strings, lists, dicts), got "
                              f"{env_kwargs!r}: {exc}") from None
+    if name is not None and (not isinstance(name, str) or not AGENT_NAME.fullmatch(name)):
+        raise ValueError(f"name must be lower-case letters, digits and '+', '.', '_', '-' (starting with a letter or "
+                         f"digit), e.g. ppo-smooth; got {name!r}")
     if resume is not None:
+        if name is not None:
+            raise ValueError(f"name={name!r}: a resumed run keeps its name")
         return _plan_resume(Path(resume), algo, env_id, timesteps, seed, residual, hyperparams, tensorboard,
                             eval_every, eval_seeds, env_kwargs)
 
@@ -265,9 +270,9 @@ def plan_run(algo: str | None = None, env_id: str | None = None, timesteps: int 
         res = None
     cfg, total, note = _round_timesteps(algo, cfg, requested, 0, adapt=True)
     every = eval_every or _default_eval_every(total, _granularity(algo, cfg))
-    return RunPlan(algo, env_id, seed, algo_name(algo, res[0] if res else None), cfg, res, requested, total, note,
-                   every, eval_every is None, list(eval_seeds or VALIDATION_SEEDS), dict(env_kwargs or {}),
-                   bool(tensorboard), runs)
+    name = name or algo_name(algo, res[0] if res else None)
+    return RunPlan(algo, env_id, seed, name, cfg, res, requested, total, note, every, eval_every is None,
+                   list(eval_seeds or VALIDATION_SEEDS), dict(env_kwargs or {}), bool(tensorboard), runs)
 
 
 def _plan_resume(run: Path, algo, env_id, timesteps, seed, residual, hyperparams, tensorboard, eval_every,
@@ -316,72 +321,6 @@ def _plan_resume(run: Path, algo, env_id, timesteps, seed, residual, hyperparams
     return RunPlan(algo, prev["env_id"], int(prev["seed"]), prev["name"], cfg, res, requested, total, note, every,
                    default, list(prev["validation_seeds"]), dict(prev.get("env_kwargs", {})),
                    bool(prev.get("tensorboard", False) or tensorboard), run.parent, run, prev, start)
-
-
-# ---- run folders --------------------------------------------------------------------------------------------
-def make_run_dir(runs_dir: str | Path, env_id: str, name: str, seed: int) -> Path:
-    """Create and return a new run folder ``<env>__<name>__<seed>__<unix time in ms>[-k]`` (never an existing one).
-
-    ``mkdir`` without ``exist_ok`` is atomic: of two processes or threads that pick the same name, one gets
-    FileExistsError and takes the next suffix.
-    """
-    runs_dir = Path(runs_dir)
-    runs_dir.mkdir(parents=True, exist_ok=True)
-    stem = f"{env_id}__{name}__{seed}__{time.time_ns() // 1_000_000}"
-    for k in range(100_000):
-        run = runs_dir / (stem if k == 0 else f"{stem}-{k}")
-        try:
-            run.mkdir()
-        except FileExistsError:
-            continue
-        return run
-    raise FileExistsError(f"no free run folder name {stem}-k in {runs_dir}")
-
-
-def _swap_dir(new: Path, dst: Path) -> None:
-    """Move the complete folder ``new`` to ``dst``; an old ``dst`` (a folder of this run) goes only afterwards."""
-    old = None
-    if dst.exists():
-        old = dst.with_name(f".{dst.name}.old-{uuid.uuid4().hex[:8]}")
-        os.rename(dst, old)
-    os.rename(new, dst)
-    if old is not None:
-        shutil.rmtree(old)
-
-
-def _save_policy_dir(policy: AgentPolicy, folder: Path, algo: str, extra: dict[str, Any]) -> None:
-    """policy.save into a temporary folder, then swapped in: an interrupted save leaves the previous one."""
-    tmp = Path(tempfile.mkdtemp(dir=folder.parent, prefix=f".{folder.name}.tmp-"))
-    try:
-        policy.save(tmp, algo, extra)
-        _swap_dir(tmp, folder)
-    finally:
-        if tmp.exists():
-            shutil.rmtree(tmp)
-
-
-def _save_checkpoint(model, run: Path) -> None:
-    """The full SB3 model (optimiser state included), the VecNormalize statistics and the replay buffer."""
-    tmp = Path(tempfile.mkdtemp(dir=run, prefix=f".{CHECKPOINT}.tmp-"))
-    try:
-        model.save(tmp / "model.zip")
-        norm = model.get_vec_normalize_env()
-        if norm is not None:
-            norm.save(str(tmp / "vecnormalize.pkl"))
-        if getattr(model, "replay_buffer", None) is not None:
-            model.save_replay_buffer(tmp / "replay_buffer.pkl")
-        _swap_dir(tmp, run / CHECKPOINT)
-    finally:
-        if tmp.exists():
-            shutil.rmtree(tmp)
-
-
-def _write_meta(run: Path, meta: dict[str, Any]) -> None:
-    atomic_write_text(run / RUN_FILE, json.dumps(meta, indent=1, default=float))
-
-
-def _finite_or_none(x: float) -> float | None:
-    return x if math.isfinite(x) else None
 
 
 # ---- callbacks ----------------------------------------------------------------------------------------------
@@ -455,54 +394,75 @@ class _Progress(BaseCallback):
 
 class _EvalOnSeeds(BaseCallback):
     """At the first rollout boundary (after the update) past every ``every`` steps: evaluate the current policy
-    on fixed seeds and keep the best by mean return in ``best/``."""
+    on fixed seeds and keep the best in ``best/``: by the mean training return on those seeds when the run has a
+    training reward (agents/rewards.py), else by the env's mean return.
+
+    Each evaluation is a row of the history: timesteps, the wall time of training so far (``wall_time_s``,
+    evaluations excluded, resumed segments included), the env's ``return``, ``train_return`` (the training
+    reward's, or the env's), and the means of ``joint_rmse``, ``task_rmse`` and ``torque_fluctuation``."""
 
     def __init__(self, env_id: str, env_kwargs: dict, seeds, every: int, folder: Path, algo: str,
-                 residual: tuple[str, float] | None, design, features: bool, stop: _StopOnSigint,
+                 residual: tuple[str, float] | None, design, features, stop: _StopOnSigint,
                  history: list[dict[str, float]] | None = None, best: float = -math.inf, start: int = 0,
-                 on_evaluation=None):
+                 on_evaluation=None, reward=None, wall_before: float = 0.0, action_filter: float | None = None):
         super().__init__()
         self.on_evaluation = on_evaluation
         self.env_id, self.env_kwargs, self.seeds, self.every = env_id, env_kwargs, list(seeds), every
         self.folder, self.algo, self.residual, self.design = folder, algo, residual, design
-        self.features, self.stop = features, stop
+        self.features, self.stop, self.reward, self.action_filter = features, stop, reward, action_filter
         self.history: list[dict[str, float]] = list(history or [])
         self.best = best
         self._next = (start // every + 1) * every
+        self.wall_before = wall_before              # training wall time of earlier segments
+        self._t0 = time.perf_counter()
+        self._evaluating = 0.0                      # wall time spent evaluating in this segment
+
+    def training_wall_time(self) -> float:
+        return self.wall_before + time.perf_counter() - self._t0 - self._evaluating
 
     def policy(self) -> AgentPolicy:
         norm = self.model.get_vec_normalize_env()
+        if norm is not None and not norm.norm_obs:          # normalises only the reward: acts on raw features
+            norm = None
         rms = (norm.obs_rms.mean.copy(), norm.obs_rms.var.copy()) if norm is not None else None
         clip = norm.clip_obs if norm is not None else 10.0
         eps = norm.epsilon if norm is not None else 1e-8
-        return AgentPolicy(self.model, rms, clip, eps, self.residual, self.design, self.features)
+        return AgentPolicy(self.model, rms, clip, eps, self.residual, self.design, self.features,
+                           self.action_filter)
 
     def evaluate_now(self) -> dict[str, float]:
         """Save the current policy, evaluate the saved copy (exactly what best/ would hold), keep it if best."""
         n = int(self.model.num_timesteps)
+        wall = self.training_wall_time()
+        t0 = time.perf_counter()
         tmp = Path(tempfile.mkdtemp(dir=self.folder, prefix=".eval-"))
         try:
             self.policy().save(tmp, self.algo, {"timesteps": n})
             ev = evaluate({"agent": AgentPolicy.load(tmp, design=self.design)}, self.env_id, self.seeds,
-                          env_kwargs=self.env_kwargs, keep_traces=False, progress=False)
-            row = ev.summary(["return", "joint_rmse", "task_rmse"])[0]
-            result = {"timesteps": n, "return": row["return"], "joint_rmse": row["joint_rmse"],
-                      "task_rmse": row["task_rmse"]}
+                          env_kwargs=self.env_kwargs, keep_traces=self.reward is not None, progress=False)
+            row = ev.summary(["return", "joint_rmse", "task_rmse", "torque_fluctuation"])[0]
+            train_return = row["return"] if self.reward is None else float(np.mean(
+                [np.sum(self.reward.episode_rewards(e.trace)) for e in ev.episodes]))
+            result = {"timesteps": n, "wall_time_s": wall, "return": row["return"], "train_return": train_return,
+                      "joint_rmse": row["joint_rmse"], "task_rmse": row["task_rmse"],
+                      "torque_fluctuation": row["torque_fluctuation"]}
             self.history.append(result)
             if self.on_evaluation is not None:
                 self.on_evaluation(dict(result))
             logger = getattr(self.model, "_logger", None)        # none when learn() did not run
             if logger is not None:
-                for k in ("return", "joint_rmse", "task_rmse"):
+                for k in ("return", "train_return", "joint_rmse", "task_rmse", "torque_fluctuation"):
                     logger.record(f"eval/{k}", result[k])
-            if result["return"] > self.best:
-                self.best = result["return"]
+            if train_return > self.best:
+                self.best = train_return
                 meta = json.loads((tmp / "policy.json").read_text())
-                (tmp / "policy.json").write_text(json.dumps({**meta, "return": result["return"]}, indent=1))
-                _swap_dir(tmp, self.folder / "best")
+                (tmp / "policy.json").write_text(json.dumps({**meta, "return": result["return"],
+                                                             "train_return": train_return}, indent=1))
+                swap_dir(tmp, self.folder / "best")
         finally:
             if tmp.exists():
                 shutil.rmtree(tmp)
+            self._evaluating += time.perf_counter() - t0
         return result
 
     def _on_rollout_start(self) -> None:
@@ -526,9 +486,15 @@ def _build_env(plan: RunPlan):
     sb3_env = make_sb3_vec_env(plan.env_id, cfg.n_envs, **plan.env_kwargs)
     design = sb3_env.venv
     res = plan.residual
-    venv = sb3_env if res is None else ResidualVecEnv(sb3_env, design, res[0], res[1])
-    if cfg.error_features():
-        venv = ErrorFeatures(venv, design.obs_layout)
+    reward = cfg.training_reward()
+    venv = sb3_env if reward is None else TrainingRewardVecEnv(sb3_env, reward)   # sees the executed action
+    venv = venv if res is None else ResidualVecEnv(venv, design, res[0], res[1])
+    features = cfg.feature_map()
+    if features is not None:
+        venv = ErrorFeatures(venv, design.obs_layout, features)
+    alpha = cfg.action_filter()
+    if alpha is not None:                           # the network's input: [features, previous executed action]
+        venv = LowPassActionVecEnv(venv, alpha)
     venv = VecMonitor(venv)
     if plan.resume is not None:
         stats = plan.resume / CHECKPOINT / "vecnormalize.pkl"
@@ -568,7 +534,7 @@ def train(algo: str | None = None, env_id: str | None = None, timesteps: int | N
           runs_dir: str | Path = "runs", tensorboard: bool = False, eval_every: int | None = None,
           eval_seeds=None, progress: bool = True, env_kwargs: dict[str, Any] | None = None,
           command: str | None = None, resume: str | Path | None = None, callback=None,
-          on_evaluation: Callable[[dict[str, float]], None] | None = None) -> Path:
+          on_evaluation: Callable[[dict[str, float]], None] | None = None, name: str | None = None) -> Path:
     """Train one agent, or continue an interrupted run; returns the run folder (see the module docstring).
 
     Args:
@@ -589,14 +555,17 @@ def train(algo: str | None = None, env_id: str | None = None, timesteps: int | N
         resume: a run folder to continue (its settings are kept: algo, env_id, seed, residual, hyperparams,
             env_kwargs and eval_seeds may be left out, and must match if given).
         callback: extra SB3 callbacks (a BaseCallback or a list of them).
-        on_evaluation: called with each validation result ({timesteps, return, joint_rmse, task_rmse}).
+        on_evaluation: called with each validation result ({timesteps, wall_time_s, return, train_return,
+            joint_rmse, task_rmse, torque_fluctuation}).
+        name: the agent's name (default: algo_name(algo, residual)): the run folder's, and what an export ships
+            it under with the env id.
 
     Raises:
         ValueError: bad arguments (before anything is created).
         TrainingInterrupted: after Ctrl-C, once the run is saved.
     """
     plan = plan_run(algo, env_id, timesteps, seed, residual, hyperparams, runs_dir, tensorboard, eval_every,
-                    eval_seeds, env_kwargs, resume)
+                    eval_seeds, env_kwargs, resume, name)
     command = command or " ".join(shlex.quote(a) for a in sys.argv)
     if plan.note:
         print(f"uwmanip train: {plan.note}")
@@ -625,7 +594,8 @@ def _learn(plan: RunPlan, model, venv, design, segment: int, command: str, callb
         run, meta = plan.resume, dict(plan.previous)
         meta["eval_history"] = [h for h in meta.get("eval_history", []) if h["timesteps"] <= plan.start]
         best_file = run / "best" / "policy.json"            # what best/ really holds (run.json may be older)
-        best = json.loads(best_file.read_text()).get("return") if best_file.exists() else None
+        stored = json.loads(best_file.read_text()) if best_file.exists() else {}
+        best = stored.get("train_return", stored.get("return"))
         best = best if best is not None else (meta.get("best_return") if meta.get("best_return") is not None
                                               else -math.inf)
     model.tensorboard_log = str(run / "tb") if plan.tensorboard else None
@@ -637,13 +607,14 @@ def _learn(plan: RunPlan, model, venv, design, segment: int, command: str, callb
     meta.update(status="running", timesteps_requested=plan.requested, timesteps_planned=plan.total,
                 timesteps_note=plan.note, eval_every=plan.eval_every, eval_every_default=plan.eval_every_default,
                 tensorboard=plan.tensorboard)
-    _write_meta(run, meta)
+    write_meta(run, meta)
 
     stop = _StopOnSigint()
     guard = _Guard(stop)
     evaluator = _EvalOnSeeds(plan.env_id, plan.env_kwargs, plan.eval_seeds, plan.eval_every, run, algo,
-                             plan.residual, design, cfg.error_features(), stop, meta["eval_history"], best, start,
-                             on_evaluation)
+                             plan.residual, design, cfg.feature_map(), stop, meta["eval_history"], best, start,
+                             on_evaluation, cfg.training_reward(), meta.get("wall_time_s", 0.0),
+                             cfg.action_filter())
     evaluator.model = model                                  # learn() sets it too; the final evaluation needs it
     extra = [] if callback is None else (list(callback) if isinstance(callback, (list, tuple)) else [callback])
     interrupted = False
@@ -660,7 +631,7 @@ def _learn(plan: RunPlan, model, venv, design, segment: int, command: str, callb
             seg.update(status="failed", error=f"{type(exc).__name__}: {exc}",
                        wall_time_s=time.perf_counter() - t0)
             meta.update(status="failed", wall_time_s=meta.get("wall_time_s", 0.0) + seg["wall_time_s"])
-            _write_meta(run, meta)
+            write_meta(run, meta)
             raise
         wall = time.perf_counter() - t0
         interrupted = interrupted or stop.requested
@@ -673,109 +644,14 @@ def _learn(plan: RunPlan, model, venv, design, segment: int, command: str, callb
         if not interrupted:
             final = evaluator.history[-1] if evaluator.history and evaluator.history[-1]["timesteps"] == n \
                 else evaluator.evaluate_now()
-        _save_policy_dir(evaluator.policy(), run / "final", algo, {"timesteps": n})
-        _save_checkpoint(model, run)
+        save_policy_dir(evaluator.policy(), run / "final", algo, {"timesteps": n})
+        save_checkpoint(model, run)
         status = "interrupted" if interrupted else "completed"
         seg.update(status=status, end_timesteps=n, wall_time_s=wall, discarded_timesteps=discarded)
         meta.update(status=status, timesteps=n, checkpoint_timesteps=n,
                     wall_time_s=sum(s.get("wall_time_s", 0.0) for s in meta["segments"]),
-                    eval_history=evaluator.history, best_return=_finite_or_none(evaluator.best), final=final)
-        _write_meta(run, meta)
+                    eval_history=evaluator.history, best_return=finite_or_none(evaluator.best), final=final)
+        write_meta(run, meta)
     if interrupted:
         raise TrainingInterrupted(run, n, plan.total)
     return run
-
-
-# ---- shipping -----------------------------------------------------------------------------------------------
-def _pretrained_dir() -> Path:
-    from agents import pretrained
-
-    return Path(pretrained.PRETRAINED_DIR)
-
-
-def _is_export_folder(folder: Path) -> bool:
-    """A folder that export wrote: nothing but EXPORT_FILES, with a policy.json of an agent."""
-    if folder.is_symlink() or not folder.is_dir():
-        return False
-    names = {p.name for p in folder.iterdir()}
-    if not names <= set(EXPORT_FILES) or "policy.json" not in names or "model.zip" not in names:
-        return False
-    try:
-        meta = json.loads((folder / "policy.json").read_text())
-    except (OSError, ValueError):
-        return False
-    return isinstance(meta, dict) and "algo" in meta and "env_id" in meta
-
-
-def check_export(name: Any, overwrite: bool = False, key: tuple[str, str] | None = None,
-                 root: str | Path | None = None) -> Path:
-    """The folder ``--export NAME`` writes, if export may write it; raises ValueError otherwise.
-
-    Export writes only ``agents/pretrained/NAME`` with NAME of lower-case letters, digits and "_" (no path).
-    An existing NAME is replaced only with ``overwrite`` and only if export wrote it (it holds nothing but
-    model.zip, obs_rms.npz and policy.json); then only those files are replaced.
-
-    Args:
-        name: the folder name.
-        overwrite: allow replacing an earlier export of that name.
-        key: the agent's (env_id, name); an agent of the same key in another folder would shadow it.
-        root: the folder of the shipped agents (default agents.pretrained.PRETRAINED_DIR).
-    """
-    root = Path(root) if root is not None else _pretrained_dir()
-    if not isinstance(name, str) or not EXPORT_NAME.fullmatch(name):
-        raise ValueError(f"--export {name!r}: export writes only into {root}, under a name of lower-case letters, "
-                         "digits and '_' (starting with a letter or digit; no path, no '..')")
-    if not root.is_dir() or not os.access(root, os.W_OK | os.X_OK):
-        raise ValueError(f"--export {name!r}: {root} is not a writable folder")
-    dst = root / name
-    if os.path.lexists(dst):
-        if not _is_export_folder(dst):
-            raise ValueError(f"--export {name!r}: {dst} exists and is not an agent folder export wrote (it must "
-                             f"hold only {', '.join(EXPORT_FILES)}); refusing to touch it")
-        if not overwrite:
-            raise ValueError(f"--export {name!r}: {dst} already holds an exported agent; pass --overwrite to "
-                             f"replace its {', '.join(EXPORT_FILES)}")
-    if key is not None:
-        for other in sorted(root.glob("*/policy.json")):
-            if other.parent.name != name and not other.parent.name.startswith("."):
-                try:
-                    meta = json.loads(other.read_text())
-                except (OSError, ValueError):
-                    continue
-                if (meta.get("env_id"), meta.get("name")) == tuple(key):
-                    raise ValueError(f"--export {name!r}: {other.parent} already ships the agent {tuple(key)}; "
-                                     f"export to --export {other.parent.name} --overwrite to replace it")
-    return dst
-
-
-def export_policy(src: str | Path, name: str, meta: dict[str, Any], overwrite: bool = False,
-                  key: tuple[str, str] | None = None, root: str | Path | None = None) -> Path:
-    """Copy the policy folder ``src`` to ``agents/pretrained/NAME`` with the run's metadata added to policy.json.
-
-    The checks are :func:`check_export`'s. The new folder is assembled next to the target and moved in whole
-    (or, over an earlier export, file by file with os.replace); nothing that export did not write is deleted.
-    """
-    dst = check_export(name, overwrite, key, root)
-    src = Path(src)
-    if not (src / "policy.json").is_file() or not (src / "model.zip").is_file():
-        raise ValueError(f"{src} is not a policy folder (no policy.json and model.zip)")
-    tmp = Path(tempfile.mkdtemp(dir=dst.parent, prefix=f".{name}.export-"))
-    try:
-        for f in EXPORT_FILES:
-            if (src / f).exists():
-                shutil.copy2(src / f, tmp / f)
-        policy_meta = json.loads((tmp / "policy.json").read_text())
-        policy_meta.update(meta)
-        (tmp / "policy.json").write_text(json.dumps(policy_meta, indent=1, default=float))
-        if not os.path.lexists(dst):
-            os.rename(tmp, dst)
-        else:
-            for f in EXPORT_FILES:
-                if (tmp / f).exists():
-                    os.replace(tmp / f, dst / f)
-                elif (dst / f).exists():               # e.g. obs_rms.npz of an earlier, normalised export
-                    (dst / f).unlink()
-    finally:
-        if tmp.exists():
-            shutil.rmtree(tmp)
-    return dst

@@ -10,7 +10,9 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 from uwmanip_gym.envs import UWManipVectorEnv
 
-__all__ = ["UWManipSB3VecEnv", "make_sb3_vec_env"]
+__all__ = ["TRUTH_KEYS", "UWManipSB3VecEnv", "make_sb3_vec_env"]
+
+TRUTH_KEYS = ("q", "qd", "q_ref", "qd_ref")
 
 
 class UWManipSB3VecEnv(VecEnv):
@@ -18,6 +20,9 @@ class UWManipSB3VecEnv(VecEnv):
 
     Each done sub-env's ``info`` carries ``terminal_observation`` and ``TimeLimit.truncated``; ``info_keys``
     selects which per-step ground-truth entries (e.g. ``("tau_dis",)``) are copied into the info dicts too.
+    ``step_truth`` holds the last step's ground truth as arrays (``TRUTH_KEYS``, shape (num_envs, 3)); the rows
+    of finished episodes hold their last step (not the first observation of the next), as a training reward
+    needs (agents/rewards.py).
     """
 
     def __init__(self, venv: UWManipVectorEnv, info_keys: Iterable[str] = ()):
@@ -28,6 +33,7 @@ class UWManipSB3VecEnv(VecEnv):
         self.render_mode = None
         super().__init__(venv.num_envs, venv.single_observation_space, venv.single_action_space)
         self._actions: np.ndarray | None = None
+        self.step_truth: dict[str, np.ndarray] = {}
 
     def reset(self):
         seeds = self._seeds if any(s is not None for s in self._seeds) else None
@@ -43,6 +49,11 @@ class UWManipSB3VecEnv(VecEnv):
     def step_wait(self):
         obs, rewards, terminated, truncated, infos = self.venv.step(self._actions)
         dones = terminated | truncated
+        truth = {k: infos[k] for k in TRUTH_KEYS}
+        if dones.any():
+            final = infos["final_info"]
+            truth = {k: np.where(dones[:, None], final[k], v) for k, v in truth.items()}
+        self.step_truth = truth
         out: list[dict[str, Any]] = [{k: infos[k][i] for k in self.info_keys} for i in range(self.num_envs)]
         for i in np.nonzero(dones)[0]:                      # a finished episode reports its last step
             out[i] = {k: infos["final_info"][k][i] for k in self.info_keys}

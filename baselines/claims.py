@@ -7,7 +7,7 @@ from uwmanip_gym.evaluation import Evaluation
 
 __all__ = ["paper_claims"]
 
-CONTROLLER_NAMES = tuple(ALL_CONTROLLERS)     # every other policy is an RL agent (its claims: beats PID, SMC)
+CONTROLLER_NAMES = tuple(ALL_CONTROLLERS)     # every other policy is an RL agent, with the claims of its targets
 
 
 def paper_claims(ev: Evaluation) -> list[dict]:
@@ -48,13 +48,19 @@ def paper_claims(ev: Evaluation) -> list[dict]:
     paired("tracking: TSMC+DOB stays closer to the path than SMC", "task_rmse", t, "SMC", trk)
     paired("tracking: TSMC+DOB needs less torque fluctuation than PID", "torque_fluctuation", t, "PID", trk)
     paired("tracking: TSMC+DOB needs less torque fluctuation than SMC", "torque_fluctuation", t, "SMC", trk)
-    # the RL issue's targets, for every shipped agent that ran
+    # the RL targets (docs/agents.md), for every shipped agent that ran
     for policy in ev.policies:
         if policy in CONTROLLER_NAMES:
             continue
         if "+res(" in policy:
             paired(f"tracking: {policy} beats TSMC+DOB alone (joint RMSE)", "joint_rmse", policy, t, trk)
-        else:
-            for base in ("PID", "SMC"):
-                paired(f"tracking: {policy} beats {base} (joint RMSE)", "joint_rmse", policy, base, trk)
+            continue
+        for base in ("PID", "SMC", t):
+            paired(f"tracking: {policy} beats {base} (joint RMSE)", "joint_rmse", policy, base, trk)
+        if "smooth" in policy:
+            for base in ("SMC", t):
+                paired(f"tracking: {policy} needs less torque fluctuation than {base}", "torque_fluctuation",
+                       policy, base, trk)
+        paired(f"positioning: {policy} settles faster than TSMC+DOB", "settling_time", policy, t, pos)
+        threshold(f"positioning: {policy} overshoots less than 5%", "overshoot", policy, pos, 5.0)
     return out

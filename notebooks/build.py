@@ -89,30 +89,42 @@ display(Markdown("\\n".join(rows)))"""),
     ],
     "02_rl_vs_controllers.ipynb": [
         md("# 02 — RL agents against the controllers\n\n"
-           "A short PPO training run on the batched env (its learning curve on the validation seeds), then the "
-           "shipped agents (`agents.PRETRAINED`) against the paper's controllers on identical episodes: tables "
-           "and the per-seed paired differences."),
+           "A short PPO training run on the batched env, with the plain agents' recipe (task-scaled features, a "
+           "training reward with slope at zero error; docs/agents.md), its validation error against training time "
+           "beside the controllers'; then the shipped agents (`agents.PRETRAINED`) against the controllers on "
+           "identical episodes, the per-seed paired differences, and the study behind the shipped agents "
+           "(`sweeps/rl_track.yml`, three training seeds per agent): the accuracy–smoothness plane."),
         code(SETUP + """
 import json, tempfile
+from pathlib import Path
+from IPython.display import Image
 from agents import PRETRAINED, load_pretrained
 from agents.pretrained import display_name
 from agents.train import train
 from baselines import CONTROLLERS"""),
-        md("## A short training run\n\nPPO with the shipped hyperparameters (`agents/hyperparams/ppo.yml`) for a "
-           "fraction of the shipped agent's budget."),
-        code("""steps = 16_384 if QUICK else 400_000
+        md("## A short training run\n\nPPO with the shipped hyperparameters (`agents/hyperparams/ppo.yml`) on random "
+           "paths (`randomize=True`), validated on random paths too, for a fraction of the shipped agents' budget. "
+           "The dashed lines are the controllers' joint RMSE on the same validation episodes."),
+        code("""steps = 16_384 if QUICK else 262_144
+val_seeds = (900, 901) if QUICK else tuple(range(900, 905))
 run = train("ppo", "UWManip-Track-v0", timesteps=steps, seed=0, runs_dir=tempfile.mkdtemp(), progress=False,
-            eval_every=steps // 4 if QUICK else steps // 8, eval_seeds=(900, 901) if QUICK else range(900, 905),
+            eval_every=steps // 4 if QUICK else steps // 8, eval_seeds=val_seeds, env_kwargs={"randomize": True},
             command="notebook 02")
 meta = json.loads((run / "run.json").read_text())
 hist = meta["eval_history"]
+refs = evaluate({n: CONTROLLERS[n].from_env for n in ("PID", "SMC", "TSMC+DOB")}, "UWManip-Track-v0", val_seeds,
+                env_kwargs={"randomize": True}, keep_traces=False, progress=False)
 fig, ax = plt.subplots(1, 2, figsize=(10, 3.5))
-ax[0].plot([h["timesteps"] for h in hist], [h["return"] for h in hist], "o-"); ax[0].set_ylabel("validation return")
-ax[1].semilogy([h["timesteps"] for h in hist], [h["joint_rmse"] for h in hist], "o-")
-ax[1].set_ylabel("validation joint RMSE [rad]")
+ax[0].semilogy([h["wall_time_s"] for h in hist], [1e3 * h["joint_rmse"] for h in hist], "o-", label="PPO")
+for k, name in enumerate(("PID", "SMC", "TSMC+DOB")):
+    ax[0].axhline(1e3 * np.mean(list(refs.values("joint_rmse", name, "UWManip-Track-v0").values())), ls="--",
+                  color=f"C{k + 1}", label=name)
+ax[0].set_xlabel("training wall time [s]"); ax[0].set_ylabel("validation joint RMSE [mrad]"); ax[0].legend(fontsize=8)
+ax[1].semilogy([h["wall_time_s"] for h in hist], [h["torque_fluctuation"] for h in hist], "o-")
+ax[1].set_xlabel("training wall time [s]"); ax[1].set_ylabel("validation torque fluctuation [N m]")
 for a in ax:
-    a.set_xlabel("training steps"); a.grid(alpha=0.3); a.ticklabel_format(axis="x", style="sci", scilimits=(0, 0))
-fig.suptitle(f"PPO on UWManip-Track-v0: {meta['timesteps']} steps in {meta['wall_time_s']:.0f} s"); plt.show()"""),
+    a.grid(alpha=0.3, which="both")
+fig.suptitle(f"PPO on random paths: {meta['timesteps']} steps in {meta['wall_time_s']:.0f} s"); plt.show()"""),
         md("## The shipped agents and the controllers on the same episodes"),
         code("""for (env_id, algo), folder in sorted(PRETRAINED.items()):
     m = json.loads((folder / "policy.json").read_text())
@@ -122,14 +134,14 @@ fig.suptitle(f"PPO on UWManip-Track-v0: {meta['timesteps']} steps in {meta['wall
 SEEDS = range(3) if QUICK else range(30)
 episodes = []
 for env_id in uwmanip_gym.ENV_IDS:
-    pol = {name: CONTROLLERS[name].from_env for name in ("PID", "SMC", "TSMC+DOB")}
+    pol = {name: CONTROLLERS[name].from_env for name in ("PID", "SMC", "TSMC+DOB", "CTC+DOB")}
     for (agent_env, algo) in PRETRAINED:
         if agent_env == env_id:
             pol[display_name(algo)] = (lambda e, a=algo, i=env_id: load_pretrained(i, a, env=e))
     episodes += evaluate(pol, env_id, SEEDS, env_kwargs={"disturbance": "paper"}, progress=False).episodes
 from uwmanip_gym.evaluation import Evaluation
 ev = Evaluation(episodes)
-display(Markdown(ev.table(("joint_rmse", "task_rmse", "settling_time", "steady_state_error",
+display(Markdown(ev.table(("joint_rmse", "task_rmse", "settling_time", "overshoot", "steady_state_error",
                            "torque_fluctuation", "saturation_ratio"))))"""),
         code("""plotting.plot_joint_errors(ev, "UWManip-Track-v0"); plt.show()"""),
         md("## Per-seed paired differences (tracking, joint RMSE)\n\nEach point is one seed: the agent's joint "
@@ -138,7 +150,7 @@ display(Markdown(ev.table(("joint_rmse", "task_rmse", "settling_time", "steady_s
         code("""env_id = "UWManip-Track-v0"
 agents_here = [p for p in ev.policies if p not in CONTROLLERS and ev.select(p, env_id)]
 pairs = [(a, c) for a in agents_here for c in ("PID", "SMC", "TSMC+DOB")]
-fig, ax = plt.subplots(figsize=(8, 3.8))
+fig, ax = plt.subplots(figsize=(9, 3.8))
 for k, (a, c) in enumerate(pairs):
     va, vc = ev.values("joint_rmse", a, env_id), ev.values("joint_rmse", c, env_id)
     d = np.array([va[s] - vc[s] for s in sorted(va)])
@@ -146,19 +158,45 @@ for k, (a, c) in enumerate(pairs):
     ax.plot(np.full(len(d), k) + np.linspace(-0.15, 0.15, len(d)), d, ".", alpha=0.6)
     ax.errorbar(k + 0.3, p["mean_diff"], yerr=p["ci95"] if np.isfinite(p["ci95"]) else 0, fmt="ks", capsize=4)
 ax.axhline(0, color="k", lw=0.6)
-ax.set_xticks(range(len(pairs)), [f"{a.replace('(TSMC+DOB)', '')}\\n− {c}" for a, c in pairs], fontsize=8)
+ax.set_xticks(range(len(pairs)), [f"{a.replace('(TSMC+DOB)', '')}\\n− {c}" for a, c in pairs], fontsize=7)
 ax.set_yscale("symlog", linthresh=1e-3); ax.set_ylabel("Δ joint RMSE [rad]"); ax.grid(alpha=0.3)
 plt.show()
 for a, c in pairs:
     p = ev.paired("joint_rmse", a, c, env_id)
     print(f"{a} − {c}: {p['mean_diff']:+.4g} ± {p['ci95']:.2g} rad; agent better on {100 * p['a_better_share']:.0f}% of seeds")"""),
+        md("## The study: accuracy against smoothness, over three training seeds\n\n"
+           "Made by `uwmanip sweep sweeps/rl_track.yml`, `sweeps/rl_track_lowpass.yml` and `sweeps/rl_position.yml`, "
+           "then `python scripts/rl_study.py` (about an hour on this 2-core machine, so not rerun here): every "
+           "agent over three training seeds, trained and validated on random paths, evaluated on the 30 seeds of "
+           "`uwmanip compare` on the paper's path, on 30 unseen random paths, and without sensor noise. "
+           "Mean and 95% bootstrap intervals over training seeds and episodes; the per-seed results are in "
+           "`docs/results/rl/per_seed.csv`."),
+        code("""import csv
+root = Path("docs/results/rl") if Path("docs/results/rl").is_dir() else Path("../docs/results/rl")
+rows = list(csv.DictReader(open(root / "summary.csv")))
+def cell(r, m, scale=1.0):
+    if not r.get(f"{m}_mean"):
+        return "–"
+    v, lo, hi = (scale * float(r[f"{m}_mean{k}"]) for k in ("", "_low", "_high"))
+    return f"{v:.2f} [{lo:.2f}, {hi:.2f}]"
+lines = ["| study | condition | policy | runs | joint RMSE [mrad] | torque fluctuation [N m] | settling [s] | overshoot [%] |",
+         "|---|---|---|---|---|---|---|---|"]
+for r in rows:
+    lines.append(f"| {r['study']} | {r['condition']} | {r['policy']} | {r['runs']} | {cell(r, 'joint_rmse', 1e3)} | "
+                 f"{cell(r, 'torque_fluctuation')} | {cell(r, 'settling_time')} | {cell(r, 'overshoot')} |")
+display(Markdown("\\n".join(lines)))
+display(Image(filename=str(root / "fig_accuracy_smoothness.png")))"""),
         md("## Reading\n\n"
-           "* The **residual** agent (PPO on top of TSMC+DOB, scaled to 10% of the torque limits) improves on its "
-           "controller on every seed: the observer-based controller does the heavy lifting and the agent learns "
-           "corrections for what it leaves.\n"
-           "* The **plain** agent, trained from scratch in a few minutes, holds the arm and follows the path but "
-           "stays far less precise than the controllers: a memoryless policy has no integral action against the "
-           "payload pick-up and must learn gravity compensation from reward alone. The README reports its numbers."),
+           "See docs/agents.md for the numbers against each target and what still fails. In short:\n\n"
+           "* The **plain PPO** agent tracks more precisely than PID, SMC and TSMC+DOB, also on random paths it never "
+           "saw; only CTC+DOB, which knows the nominal model, is more precise. It pays with a torque fluctuation "
+           "twenty times TSMC+DOB's, which is its own switching, not noise (it stays without sensor noise).\n"
+           "* The **action-rate weight** of the training reward trades accuracy for smoothness along a front that "
+           "passes through TSMC+DOB's point; the shipped **PPO-smooth** (the median of three seeds at weight 16) "
+           "beats TSMC+DOB on both axes on these episodes, but not every seed does, nor on random paths.\n"
+           "* Without sensor noise every controller's torque fluctuation falls to about a third and the smooth "
+           "agents' to about half: the limit of a memoryless policy is the noise it passes through its gain.\n"
+           "* The **residual** agent improves on its controller on every seed."),
     ],
     "03_robustness.ipynb": [
         md("# 03 — Robustness to disturbances\n\n"
@@ -250,10 +288,13 @@ display(Markdown(f"**Diverged episodes** (of {SEEDS} per point)\\n\\n" + "\\n".j
            " pick-up; TSMC+DOB and the residual agent hold up to 4× and break down at 5×, SMC at 6×, where the payload "
            "reaches several kilograms.\n* **Sensor noise** up to 6× hardly changes the tracking error of any policy "
            "(TSMC+DOB: from 2.5 mrad without noise to 3.3 mrad at 6×); it shows in the torque fluctuation instead "
-           "(notebook 01, README).\n* The **plain PPO agent** is above 0.05 rad even without disturbances; the "
-           "**residual agent** keeps its lead over TSMC+DOB (about half its error at the paper's level, 0.8–0.9 of it at"
-           " 4×) until both break down (5–6×). The agents were trained on the \"paper\" profile only. No episode diverged "
-           "anywhere on the grid."),
+           "(notebook 01, README).\n* The **plain PPO agent** (trained on random paths under the \"paper\" profile only) is "
+           "the most robust policy here: 3 mrad at 4× the current (TSMC+DOB 5.3), 6.8 mrad at 6× the parameter "
+           "uncertainty, where TSMC+DOB and the residual agent have lost the path (0.35 rad); its hard-switching "
+           "torque acts like a high-gain sliding mode. **PPO-smooth**, whose gentler torque is its point, breaks down "
+           "first of all (3.5× the current, 4× the parameters, 3× everything): smoothness was bought with gain.\n"
+           "* The **residual agent** keeps its lead over TSMC+DOB (about half its error at the paper's level, 0.8–0.9 "
+           "of it at 4×) until both break down (5–6×). No episode diverged anywhere on the grid."),
     ],
 }
 

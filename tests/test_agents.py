@@ -174,7 +174,7 @@ def test_shipped_agents_exist_and_are_small():
         size = sum(f.stat().st_size for f in folder.iterdir())
         assert size < 5 * 2 ** 20, f"{folder} is {size} bytes"
         meta = json.loads((folder / "policy.json").read_text())
-        assert meta["command"].startswith("uwmanip train") and meta["wall_time_s"] > 0
+        assert meta["command"].startswith(("uwmanip train", "uwmanip sweep")) and meta["wall_time_s"] > 0
     assert PRETRAINED_DIR.is_dir()
 
 

@@ -154,9 +154,9 @@ def build_wheel(src: Path, out: Path, python: str = sys.executable) -> Path:
 def shipped_data_files() -> set[str]:
     """The data files the package must ship, as paths inside the wheel: every file of every agent in the
     manifest, and every hyperparameter file."""
-    from agents.pretrained import AGENT_FILES, SHIPPED_AGENTS
+    from agents.pretrained import SHIPPED_AGENTS, shipped_files
 
-    files = {f"agents/pretrained/{name}/{f}" for name in SHIPPED_AGENTS for f in AGENT_FILES}
+    files = {f"agents/pretrained/{name}/{f}" for name in SHIPPED_AGENTS for f in shipped_files(name)}
     files |= {str(p.relative_to(ROOT)) for p in (ROOT / "agents" / "hyperparams").rglob("*.yml")}
     return files
 
@@ -196,14 +196,16 @@ def test_the_sdist_ships_the_agents_and_the_hyperparameters(built):
 
 def test_the_manifest_lists_exactly_the_agent_folders():
     """A shipped agent is in SHIPPED_AGENTS (and so in the wheel); its policy.json names the same key."""
-    from agents.pretrained import AGENT_FILES, PRETRAINED_DIR, SHIPPED_AGENTS
+    from agents.pretrained import PRETRAINED_DIR, SHIPPED_AGENTS, shipped_files
 
     folders = {p.parent.name for p in PRETRAINED_DIR.glob("*/policy.json")}
     assert folders == set(SHIPPED_AGENTS)
     for name, key in SHIPPED_AGENTS.items():
         meta = json.loads((PRETRAINED_DIR / name / "policy.json").read_text())
         assert (meta["env_id"], meta["name"]) == key
-        assert all((PRETRAINED_DIR / name / f).is_file() for f in AGENT_FILES)
+        assert all((PRETRAINED_DIR / name / f).is_file() for f in shipped_files(name))
+        # (agents exported before policy.json had "normalized_obs" were all trained on normalised observations)
+        assert (PRETRAINED_DIR / name / "obs_rms.npz").is_file() == meta.get("normalized_obs", True)
 
 
 # ---- a missing shipped agent is an error, never an omission -----------------------------------------------------
@@ -231,20 +233,33 @@ def test_pretrained_always_lists_the_shipped_agents(tmp_path):
     assert all(key in broken for key in SHIPPED_AGENTS.values())
 
 
-@pytest.mark.parametrize("drop", [{"track_ppo": ["model.zip"]}, {"track_ppo": ["obs_rms.npz", "policy.json"]},
-                                  {"track_ppo": None}], ids=["model", "stats-and-meta", "folder"])
-def test_a_missing_shipped_agent_file_is_a_clear_error(tmp_path, drop):
+@pytest.mark.parametrize("folder, files", [("track_ppo", ["model.zip"]), ("track_ppo", ["policy.json"]),
+                                           ("track_ppo_residual_tsmc", ["obs_rms.npz", "policy.json"]),
+                                           ("track_ppo", None)], ids=["model", "meta", "stats-and-meta", "folder"])
+def test_a_missing_shipped_agent_file_is_a_clear_error(tmp_path, folder, files):
     from agents.pretrained import SHIPPED_AGENTS, MissingAgentError, PretrainedAgents
 
-    agents = PretrainedAgents(_agents_tree(tmp_path / "pretrained", drop), SHIPPED_AGENTS)
-    key = SHIPPED_AGENTS["track_ppo"]
-    files = drop["track_ppo"] or ["folder"]
+    agents = PretrainedAgents(_agents_tree(tmp_path / "pretrained", {folder: files}), SHIPPED_AGENTS)
     with pytest.raises(MissingAgentError, match="reinstall") as err:
-        agents[key]
-    assert all(f in str(err.value) for f in files) and "track_ppo" in str(err.value)
+        agents[SHIPPED_AGENTS[folder]]
+    assert all(f in str(err.value) for f in files or ["folder"]) and folder in str(err.value)
     with pytest.raises(MissingAgentError):
         dict(agents.items())
-    assert agents[SHIPPED_AGENTS["track_ppo_residual_tsmc"]].name == "track_ppo_residual_tsmc"
+    other = next(name for name in SHIPPED_AGENTS if name != folder)
+    assert agents[SHIPPED_AGENTS[other]].name == other
+
+
+def test_an_agent_acting_on_raw_features_ships_without_observation_statistics():
+    """The task-scaled agents normalise nothing: they ship model.zip and policy.json only, and a shipped agent
+    trained on normalised observations ships obs_rms.npz (checked against each policy.json)."""
+    from agents.pretrained import PRETRAINED_DIR, SHIPPED_AGENTS, UNNORMALISED_AGENTS, shipped_files
+
+    assert UNNORMALISED_AGENTS <= set(SHIPPED_AGENTS)
+    for name in SHIPPED_AGENTS:
+        meta = json.loads((PRETRAINED_DIR / name / "policy.json").read_text())
+        normalised = meta.get("normalized_obs", True)      # older policy.json files: always normalised
+        assert (name not in UNNORMALISED_AGENTS) == normalised
+        assert ("obs_rms.npz" in shipped_files(name)) == normalised
 
 
 def test_a_policy_json_that_names_another_agent_is_an_error(tmp_path):

@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 
 import uwmanip_gym
-from agents.features import error_features
 from agents.pretrained import PRETRAINED, load_pretrained
 from baselines import CONTROLLERS
 from uwmanip_gym.evaluation import evaluate
@@ -55,7 +54,7 @@ def test_the_agents_float64_network_acts_as_sb3s_float32_predict():
     env_id, algo = sorted(PRETRAINED)[0]
     agent = load_pretrained(env_id, algo)
     obs = np.stack([gym.make(env_id).reset(seed=s)[0] for s in range(8)])
-    x = agent.normalize(error_features(obs, agent.layout) if agent.features else obs)
+    x = agent.normalize(agent.features(obs, agent.layout) if agent.features is not None else obs)
     ours, _ = agent._network().predict(x, deterministic=True)
     sb3, _ = agent.model.predict(x, deterministic=True)
     np.testing.assert_allclose(ours, sb3, atol=1e-5)

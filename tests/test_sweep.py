@@ -144,8 +144,9 @@ def test_importing_agents_does_not_import_ray():
     assert out.stdout.strip() == "False"
 
 
-# ---- one trial, without Ray -----------------------------------------------------------------------------------
-def test_controller_trial_equals_the_evaluation_it_runs(tmp_path, monkeypatch):
+@pytest.fixture
+def thread_settings_restored(monkeypatch):
+    """execute_trial limits the threads of this process (env variables, numba): undo it after the test."""
     import numba
 
     from agents.sweep.trial import THREAD_VARS
@@ -156,12 +157,71 @@ def test_controller_trial_equals_the_evaluation_it_runs(tmp_path, monkeypatch):
         else:
             monkeypatch.delenv(var, raising=False)
     threads = numba.get_num_threads()
+    yield
+    numba.set_num_threads(threads)
+
+
+@pytest.mark.parametrize("where, value, match", [
+    ("top", {"disturbance": "none"}, "not env_kwargs"),
+    ("top", {"randomise": True}, "env_kwargs on UWManip-Track-v0"),
+    ("top", {"randomize": 1}, "randomize"),
+    ("top", [1], "mapping"),
+    ("agent", {"dt": float("nan")}, "train_env_kwargs"),
+])
+def test_env_kwargs_are_checked_by_the_env_before_ray_starts(where, value, match):
+    if where == "top":
+        spec = _spec(env_kwargs=value)
+    else:
+        spec = _spec(policies=[TINY["policies"][0], {**TINY["policies"][1], "train_env_kwargs": value}])
+    with pytest.raises(SpecError, match=match):
+        load_spec(spec)
+
+
+def test_env_kwargs_reach_training_and_evaluation_and_train_env_kwargs_only_training(tmp_path, monkeypatch,
+                                                                                      thread_settings_restored):
+    """A spec-wide env_kwargs applies to every trial's evaluation (and an agent's training); an agent's
+    train_env_kwargs to its training and validation only: an agent trained on random paths is tested on the
+    paper's path."""
+    import agents.train
+    from agents.sweep import trial as trial_module
+
+    policies = [{"controller": "PID"}, {**TINY["policies"][1], "train_env_kwargs": {"randomize": True}}]
+    spec = load_spec(_spec(policies=policies, env_kwargs={"dt": 0.02}))
+    pid, agent = spec.trials()
+    assert pid.env_kwargs == {"dt": 0.02} and agent.agent["train_env_kwargs"] == {"randomize": True}
+    assert agent.to_config()["env_kwargs"] == {"dt": 0.02}
+    assert type(agent).from_config(json.loads(json.dumps(agent.to_config()))) == agent
+    seen = {}
+
+    def fake_train(*args, env_kwargs=None, runs_dir=None, **kwargs):
+        seen["train"] = env_kwargs
+        raise RuntimeError("stop after the arguments")
+
+    monkeypatch.setattr(agents.train, "train", fake_train)
+    with pytest.raises(RuntimeError, match="stop after"):
+        trial_module._train(agent, tmp_path / "w", tmp_path / "f", None)
+    assert seen["train"] == {"dt": 0.02, "randomize": True, "disturbance": "paper"}
+    calls = []
+    real = trial_module.__dict__.get("evaluate")
+
+    def spy(*args, env_kwargs=None, **kwargs):
+        calls.append(env_kwargs)
+        return evaluate(*args, env_kwargs=env_kwargs, **kwargs)
+
+    import uwmanip_gym.evaluation
+
+    monkeypatch.setattr(uwmanip_gym.evaluation, "evaluate", spy)
+    execute_trial(pid, tmp_path / "pid")
+    assert real is None and calls and calls[0]["dt"] == 0.02 and "randomize" not in calls[0]
+    steps = json.loads((tmp_path / "pid" / "episodes.json").read_text())
+    assert len(steps) == 2
+
+
+# ---- one trial, without Ray -----------------------------------------------------------------------------------
+def test_controller_trial_equals_the_evaluation_it_runs(tmp_path, thread_settings_restored):
     spec = load_spec(_spec(policies=[{"controller": "SMC"}]))
     (trial,) = spec.trials()
-    try:
-        summary = execute_trial(trial, tmp_path / "t", node_id="n1")
-    finally:
-        numba.set_num_threads(threads)
+    summary = execute_trial(trial, tmp_path / "t", node_id="n1")
     episodes = json.loads((tmp_path / "t" / "episodes.json").read_text())
     info = json.loads((tmp_path / "t" / "trial.json").read_text())
     from baselines import CONTROLLERS

@@ -407,3 +407,22 @@ def test_training_episodes_are_seeded_away_from_the_evaluation_seeds(tmp_path, m
     monkeypatch.setattr(UWManipSB3VecEnv, "reset", recording_reset)
     _train(tmp_path, "ppo", timesteps=128, seed=1)
     assert seen[0] == [TRAIN_SEED_BASE + 1000 + i for i in range(4)]
+
+
+def test_name_and_randomize_reach_the_run_and_the_export(tmp_path, pretrained_root, capsys):
+    """--name sets the key an agent ships under ((env_id, "ppo-smooth"): a second plain agent beside "ppo");
+    --randomize trains and validates on random tasks."""
+    runs = tmp_path / "runs"
+    args = ["train", "--algo", "ppo", "--timesteps", "128", "--hyperparams", _tiny_config(tmp_path, "ppo"),
+            "--runs-dir", str(runs), "--no-progress"]
+    assert cli.main(args + ["--name", "PPO smooth"]) == 2
+    assert "name must be" in capsys.readouterr().err and not runs.exists()
+    assert cli.main(args + ["--name", "ppo-smooth", "--randomize", "--export", "mine"]) == 0
+    (run,) = runs.iterdir()
+    assert run.name.startswith(f"{ENV}__ppo-smooth__0__")
+    meta = _meta(run)
+    assert meta["name"] == "ppo-smooth" and meta["env_kwargs"] == {"randomize": True}
+    shipped = json.loads((pretrained_root / "mine" / "policy.json").read_text())
+    assert (shipped["env_id"], shipped["name"]) == (ENV, "ppo-smooth")
+    with pytest.raises(ValueError, match="keeps its name"):
+        train(resume=run, name="other")

@@ -21,7 +21,7 @@ import numpy as np
 
 __all__ = ["TRACE_KEYS", "is_batched", "run_batch", "run_episode"]
 
-TRACE_KEYS = ("q", "qd", "q_ref", "ee_pos", "ee_ref", "tau", "tau_dis", "current")
+TRACE_KEYS = ("q", "qd", "q_ref", "qd_ref", "ee_pos", "ee_ref", "tau", "tau_dis", "current")
 
 
 def is_batched(policy: Any) -> bool:

@@ -3,7 +3,8 @@
 * ``trials.csv``: one row per completed trial, disturbance and evaluation seed: the coordinates, every metric,
   the Ray node (``node_id``) and host the trial ran on;
 * ``status.csv``: one row per trial: completed, failed (with the error) or unfinished;
-* ``curves.csv``: the agents' learning curves (validation return and errors against training steps);
+* ``curves.csv``: the agents' learning curves (validation return, training return, errors and torque
+  fluctuation against training steps and training wall time);
 * ``summary.csv``: per policy x env x disturbance: the trials and episodes pooled, the diverged episodes, and
   for every metric the mean and the interquartile mean with 95% percentile-bootstrap intervals over training
   seeds and evaluation seeds (:mod:`uwmanip_gym.statistics`);
@@ -351,8 +352,9 @@ def write_report(out: str | Path, spec, outcomes, figures: bool = True) -> list[
                + ["node_id", "host", "started"])
     _write_csv(out / "status.csv", status, coord_cols + ["train_seed", "status", "node_id", "host", "started",
                                                          "wall_time_s", "error"])
-    _write_csv(out / "curves.csv", curves, coord_cols + ["train_seed", "timesteps", "return", "joint_rmse",
-                                                         "task_rmse"])
+    _write_csv(out / "curves.csv", curves, coord_cols + ["train_seed", "timesteps", "wall_time_s", "return",
+                                                         "train_return", "joint_rmse", "task_rmse",
+                                                         "torque_fluctuation"])
     summary = summary_rows(outcomes, spec.bootstrap_resamples, spec.bootstrap_seed, spec.confidence)
     _write_csv(out / "summary.csv", summary, list(summary[0]) if summary else ["policy", "env_id", "disturbance"])
     names = _figures(out, spec, outcomes, summary) if figures and summary else []

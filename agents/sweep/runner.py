@@ -278,15 +278,11 @@ def _write_start(out: Path, spec: SweepSpec, storage: str | None) -> None:
 
 def _copy_folder(src: Path, dst: Path) -> None:
     """Copy a trial's folder into DIR/trials/<key> (replacing an older copy of it, which the sweep wrote)."""
+    from agents.runs import swap_dir
+
     tmp = dst.with_name(f".{dst.name}.tmp-{uuid.uuid4().hex[:8]}")
     shutil.copytree(src, tmp)
-    old = None
-    if dst.exists():
-        old = dst.with_name(f".{dst.name}.old-{uuid.uuid4().hex[:8]}")
-        os.rename(dst, old)
-    os.rename(tmp, dst)
-    if old is not None:
-        shutil.rmtree(old)
+    swap_dir(tmp, dst)
 
 
 def _error_text(error: Any) -> str:

@@ -15,8 +15,10 @@
         timesteps: 20000
         residual: null                     # or a controller name: a residual agent
         hyperparams: {n_envs: 8}           # overrides of agents/hyperparams/<algo>[_residual].yml
+        train_env_kwargs: {randomize: true}   # env arguments of its training and validation only
     train_seeds: [0, 1]
     eval_seeds: [7000, 7001, 7002]         # or {start: 7000, count: 30}
+    env_kwargs: {randomize: true}          # optional: env arguments of every trial, training and evaluation
     cpus_per_trial: 1
 
 Unknown keys are errors at every level, as in the hyperparameter files; so are unknown controllers, agents,
@@ -46,11 +48,12 @@ __all__ = ["AgentSpec", "ControllerSpec", "DisturbancePoint", "PretrainedSpec", 
 
 NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*")
 TOP_KEYS = {"name", "env_ids", "disturbances", "policies", "train_seeds", "eval_seeds", "validation_seeds",
-            "cpus_per_trial", "bootstrap"}
+            "cpus_per_trial", "bootstrap", "env_kwargs"}
 GRID_KEYS = {"grid", "base", "field", "values", "scale", "fields"}
 CONTROLLER_KEYS = {"controller", "name"}
 PRETRAINED_KEYS = {"pretrained", "name"}
-AGENT_KEYS = {"algo", "name", "timesteps", "residual", "hyperparams", "train_disturbance", "eval_every", "model"}
+AGENT_KEYS = {"algo", "name", "timesteps", "residual", "hyperparams", "train_disturbance", "eval_every", "model",
+              "train_env_kwargs"}
 BOOTSTRAP_KEYS = {"resamples", "seed", "confidence"}
 MODELS = ("best", "final")
 
@@ -290,6 +293,7 @@ class AgentSpec:
     train_disturbance: str | None = None
     eval_every: int | None = None
     model: str = "best"
+    train_env_kwargs: dict[str, Any] = field(default_factory=dict)
 
     kind = "agent"
 
@@ -312,6 +316,28 @@ def _merged_yaml(where: str, algo: str, residual: str | None, env_id: str, overr
     return yaml.safe_dump({env_id: entry}, sort_keys=False)
 
 
+def _env_kwargs(where: str, value: Any, env_ids) -> dict[str, Any]:
+    """Env arguments of every trial: JSON values, no disturbance (the spec's disturbances set it), and every env
+    id must accept them."""
+    import gymnasium as gym
+
+    if not isinstance(value, Mapping):
+        raise SpecError(f"{where} must be a mapping of env arguments, got {value!r}")
+    value = dict(value)
+    if "disturbance" in value:
+        raise SpecError(f"{where}: set the disturbance with disturbances:, not env_kwargs")
+    try:
+        json.dumps(value, allow_nan=False)
+    except (TypeError, ValueError) as exc:
+        raise SpecError(f"{where} must hold JSON values, got {value!r}: {exc}") from None
+    for env_id in env_ids:
+        try:
+            gym.make(env_id, **value).close()
+        except (TypeError, ValueError) as exc:
+            raise SpecError(f"{where} on {env_id}: {exc}") from None
+    return value
+
+
 def _check_agent(where: str, agent: AgentSpec, env_ids, validation_seeds, profiles_used) -> None:
     """Everything train() would check, for every env id (plan_run creates nothing)."""
     from agents.train import plan_run
@@ -324,7 +350,7 @@ def _check_agent(where: str, agent: AgentSpec, env_ids, validation_seeds, profil
                 try:
                     plan_run(agent.algo, env_id, agent.timesteps, 0, agent.residual, path, runs_dir=tmp,
                              eval_every=agent.eval_every, eval_seeds=validation_seeds,
-                             env_kwargs={"disturbance": profile})
+                             env_kwargs={**agent.train_env_kwargs, "disturbance": profile})
                 except ValueError as exc:
                     raise SpecError(f"{where} on {env_id}: {str(exc).replace(str(path), 'hyperparams')}") from None
 
@@ -383,7 +409,9 @@ def _policy(where: str, entry: Any, env_ids: tuple[str, ...]):
     train_dist = None if train_dist is None else _profile(f"{where}.train_disturbance", train_dist)
     yaml_text = {e: _merged_yaml(f"{where}.hyperparams", algo, residual, e, overrides) for e in env_ids}
     name = _label(f"{where}.name", entry.get("name", algo_name(algo, residual)))
-    return AgentSpec(algo, name, timesteps, residual, overrides, yaml_text, train_dist, eval_every, model)
+    train_kwargs = _env_kwargs(f"{where}.train_env_kwargs", entry.get("train_env_kwargs") or {}, env_ids)
+    return AgentSpec(algo, name, timesteps, residual, overrides, yaml_text, train_dist, eval_every, model,
+                     train_kwargs)
 
 
 # ---- trials ---------------------------------------------------------------------------------------------------
@@ -404,6 +432,7 @@ class TrialSpec:
     cpus: int
     source: str                                   # controller name, shipped agent's algo, or the algo trained
     agent: dict[str, Any] | None = None           # the training arguments of an agent trial
+    env_kwargs: dict[str, Any] = field(default_factory=dict)   # env arguments (training and evaluation)
 
     @property
     def disturbance(self) -> str:
@@ -418,13 +447,14 @@ class TrialSpec:
         return {"key": self.key, "policy": self.policy, "kind": self.kind, "env_id": self.env_id,
                 "disturbances": [p.to_json() for p in self.disturbances], "train_seed": self.train_seed,
                 "eval_seeds": list(self.eval_seeds), "cpus": self.cpus, "source": self.source,
-                "agent": self.agent}
+                "agent": self.agent, **({"env_kwargs": dict(self.env_kwargs)} if self.env_kwargs else {})}
 
     @classmethod
     def from_config(cls, data: Mapping[str, Any]) -> "TrialSpec":
         return cls(data["key"], data["policy"], data["kind"], data["env_id"],
                    tuple(DisturbancePoint.from_json(p) for p in data["disturbances"]), data["train_seed"],
-                   tuple(data["eval_seeds"]), int(data["cpus"]), data["source"], data["agent"])
+                   tuple(data["eval_seeds"]), int(data["cpus"]), data["source"], data["agent"],
+                   dict(data.get("env_kwargs") or {}))
 
 
 @dataclass(frozen=True)
@@ -443,6 +473,7 @@ class SweepSpec:
     bootstrap_seed: int = 0
     confidence: float = 0.95
     source: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
 
     def trials(self) -> list[TrialSpec]:
         """Every trial, in a fixed order: env id, policy, disturbance, train seed."""
@@ -456,7 +487,8 @@ class SweepSpec:
                     for point in self.disturbances:
                         out.append(TrialSpec(_safe(f"{pol.name}__{env}__{point.label}"), pol.name, pol.kind, env_id,
                                              (point,), None, self.eval_seeds, self.cpus_per_trial,
-                                             getattr(pol, "controller", None) or pol.pretrained))
+                                             getattr(pol, "controller", None) or pol.pretrained,
+                                             env_kwargs=dict(self.env_kwargs)))
                     continue
                 groups = [(f"train-{pol.train_disturbance}", self.disturbances, pol.train_disturbance)] \
                     if pol.train_disturbance is not None else [(p.label, (p,), p.profile) for p in self.disturbances]
@@ -466,10 +498,12 @@ class SweepSpec:
                                  "hyperparams_yaml": pol.hyperparams_yaml[env_id], "eval_every": pol.eval_every,
                                  "validation_seeds": None if self.validation_seeds is None
                                  else list(self.validation_seeds), "train_disturbance": pol.train_disturbance,
-                                 "train_profile": train_profile, "model": pol.model}
+                                 "train_profile": train_profile, "model": pol.model,
+                                 **({"train_env_kwargs": dict(pol.train_env_kwargs)} if pol.train_env_kwargs
+                                    else {})}
                         out.append(TrialSpec(_safe(f"{pol.name}__{env}__{label}__s{seed}"), pol.name, "agent",
                                              env_id, tuple(points), seed, self.eval_seeds, self.cpus_per_trial,
-                                             pol.algo, agent))
+                                             pol.algo, agent, dict(self.env_kwargs)))
         return out
 
     def fingerprint(self) -> str:
@@ -549,8 +583,9 @@ def load_spec(spec: str | Path | Mapping[str, Any]) -> SweepSpec:
             if shared:
                 raise SpecError(f"policies[{i}] ({agent.name}): eval_seeds {shared} are also validation seeds, on "
                                 "which the best model is chosen; use evaluation seeds the model was not selected on")
+    env_kwargs = _env_kwargs("env_kwargs", top.get("env_kwargs") or {}, env_ids)
     spec = SweepSpec(name, env_ids, disturbances, policies, train_seeds, eval_seeds, validation, cpus, resamples,
-                     boot_seed, confidence, source=copy.deepcopy(dict(data)))
+                     boot_seed, confidence, source=copy.deepcopy(dict(data)), env_kwargs=env_kwargs)
     keys = [t.key for t in spec.trials()]
     dup = sorted({k for k in keys if keys.count(k) > 1})
     if dup:

@@ -97,11 +97,11 @@ def _train(trial: TrialSpec, work: Path, folder: Path, on_evaluation) -> tuple[P
     hyper = folder / MODEL_DIR / "hyperparams.yml"
     hyper.parent.mkdir(parents=True)
     hyper.write_text(agent["hyperparams_yaml"])
+    env_kwargs = {**trial.env_kwargs, **agent.get("train_env_kwargs", {}), "disturbance": agent["train_profile"]}
     run = train(agent["algo"], trial.env_id, timesteps=agent["timesteps"], seed=trial.train_seed,
                 residual=agent["residual"], hyperparams=hyper, runs_dir=work / "runs", progress=False,
-                env_kwargs={"disturbance": agent["train_profile"]}, eval_every=agent["eval_every"],
-                eval_seeds=agent["validation_seeds"], command=f"uwmanip sweep (trial {trial.key})",
-                on_evaluation=on_evaluation)
+                env_kwargs=env_kwargs, eval_every=agent["eval_every"], eval_seeds=agent["validation_seeds"],
+                command=f"uwmanip sweep (trial {trial.key})", on_evaluation=on_evaluation)
     for name in MODEL_FILES:
         src = run / name
         if src.is_dir():
@@ -140,7 +140,8 @@ def execute_trial(trial: TrialSpec, folder: str | Path, node_id: str = "local", 
         episodes = []
         for point in trial.disturbances:
             ev = evaluate({trial.policy: factory}, trial.env_id, trial.eval_seeds,
-                          env_kwargs={"disturbance": point.config}, keep_traces=False, progress=False)
+                          env_kwargs={**trial.env_kwargs, "disturbance": point.config}, keep_traces=False,
+                          progress=False)
             for e in ev.episodes:
                 episodes.append({"disturbance": point.label, "grid": point.grid, "grid_value": point.value,
                                  "eval_seed": e.seed, **{m: e.metrics[m] for m in METRICS}})
