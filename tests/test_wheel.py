@@ -86,7 +86,9 @@ print(json.dumps({"version": uwmanip_gym.__version__, "metadata": importlib.meta
     out = json.loads(_run([bin_dir / "python", "-c", script, site], cwd=outside, env=env).stdout.splitlines()[-1])
     assert out["version"] == out["metadata"]
     assert wheel.name.startswith(f"uwmanip_gym-{out['version']}-")
-    assert len(out["agents"]) == 3
+    from agents.pretrained import SHIPPED_AGENTS          # the source tree's manifest: the wheel ships all of it
+
+    assert out["agents"] == [list(k) for k in SHIPPED_AGENTS.values()]
 
 
 def test_compare_runs_every_shipped_agent_from_the_wheel(installed):
