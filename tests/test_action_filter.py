@@ -104,3 +104,18 @@ def test_an_agent_trained_with_the_filter_acts_the_same_batched_and_per_episode(
     ev = evaluate({"a": factory}, TRACK, [3], keep_traces=True, progress=False)
     tau = ev.episodes[0].trace["tau"][1:] / ev.episodes[0].trace["torque_limits"]
     assert np.max(np.abs(np.diff(tau, axis=0))) <= 0.3 * 2 + 1e-9
+
+
+def test_the_feature_and_filter_wrappers_pickle_and_act_the_same_after():
+    """Both rl-zoo3 wrappers of the plain agents survive pickle (SubprocVecEnv sends envs to workers)."""
+    import pickle
+
+    from agents.features import TaskScaledFeaturesWrapper
+
+    env = LowPassActionWrapper(TaskScaledFeaturesWrapper(gym.make(TRACK, dt=0.05), e_fine=0.02), alpha=0.5)
+    copy = pickle.loads(pickle.dumps(env))
+    a, b = env.reset(seed=3)[0], copy.reset(seed=3)[0]
+    np.testing.assert_array_equal(a, b)
+    assert a.shape == (15 + 9 + 3,)
+    for u in np.random.default_rng(1).uniform(-1, 1, size=(10, 3)).astype(np.float32):
+        np.testing.assert_array_equal(env.step(u)[0], copy.step(u)[0])
