@@ -177,6 +177,7 @@ def train_command(args: argparse.Namespace) -> int:
     import json
     import shlex
 
+    from agents.runs import best_evaluation
     from agents.train import TrainingInterrupted, check_export, export_policy, plan_run, train
 
     command = "uwmanip " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if args.command_line is None \
@@ -202,8 +203,7 @@ def train_command(args: argparse.Namespace) -> int:
         print(f"uwmanip train: {exc}", file=sys.stderr)
         return 130
     meta = json.loads((run / "run.json").read_text())
-    # best/ holds the first evaluation of the highest training return (the env's return without a training reward)
-    best = max(meta["eval_history"], key=lambda h: h.get("train_return", h["return"]))
+    best = best_evaluation(meta["eval_history"])
     what = "training return" if "train_return" in best and best["train_return"] != best["return"] else "return"
     print(f"run {run}: {meta['timesteps']} steps in {meta['wall_time_s']:.0f} s; best validation {what} "
           f"{best.get('train_return', best['return']):.2f} (joint RMSE {best['joint_rmse']:.4g} rad, torque "

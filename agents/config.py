@@ -95,9 +95,6 @@ class TrainConfig:
         """The residual wrapper's arguments (controller, scale), or None."""
         return self.wrappers().get(RESIDUAL_WRAPPER)
 
-    def error_features(self) -> bool:
-        return self.feature_map() is not None
-
     def feature_map(self):
         """The agents.features.FeatureMap the agent sees, or None for the raw observation."""
         from agents.features import FeatureMap

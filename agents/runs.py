@@ -3,8 +3,6 @@ leaves the previous complete version (a temporary folder swapped in, files writt
 
 from __future__ import annotations
 
-import json
-import math
 import os
 import shutil
 import tempfile
@@ -13,9 +11,9 @@ import uuid
 from pathlib import Path
 from typing import Any
 
-from uwmanip_gym.atomic import atomic_write_text
+from uwmanip_gym.atomic import atomic_write_json
 
-__all__ = ["CHECKPOINT", "RUN_FILE", "make_run_dir", "save_checkpoint", "save_policy_dir", "swap_dir", "write_meta"]
+__all__ = ["CHECKPOINT", "RUN_FILE", "best_evaluation", "make_run_dir", "save_checkpoint", "save_policy_dir", "swap_dir", "write_meta"]
 
 RUN_FILE = "run.json"
 CHECKPOINT = "checkpoint"
@@ -79,10 +77,13 @@ def save_checkpoint(model, run: Path) -> None:
 
 
 def write_meta(run: Path, meta: dict[str, Any]) -> None:
-    atomic_write_text(run / RUN_FILE, json.dumps(meta, indent=1, default=float))
+    """run.json, strict JSON (a best return of -inf, before any evaluation, is null)."""
+    atomic_write_json(run / RUN_FILE, meta)
 
 
-def finite_or_none(x: float) -> float | None:
-    return x if math.isfinite(x) else None
 
 
+def best_evaluation(history: list[dict[str, Any]]) -> dict[str, Any] | None:
+    """The evaluation that ``best/`` holds: the first with the highest training return (the env's return for a
+    run without a training reward, whose rows have none), or None before any evaluation."""
+    return max(history, key=lambda h: h.get("train_return", h["return"]), default=None)

@@ -66,7 +66,7 @@ from agents.features import ErrorFeatures
 from agents.rewards import TrainingRewardVecEnv
 from agents.policy import ALGORITHMS, AgentPolicy
 from agents.residual import ResidualVecEnv
-from agents.runs import (CHECKPOINT, RUN_FILE, finite_or_none, make_run_dir, save_checkpoint, save_policy_dir,
+from agents.runs import (CHECKPOINT, RUN_FILE, make_run_dir, save_checkpoint, save_policy_dir,
                          swap_dir, write_meta)
 from agents.vec_env import make_sb3_vec_env
 from baselines import CONTROLLERS
@@ -650,7 +650,7 @@ def _learn(plan: RunPlan, model, venv, design, segment: int, command: str, callb
         seg.update(status=status, end_timesteps=n, wall_time_s=wall, discarded_timesteps=discarded)
         meta.update(status=status, timesteps=n, checkpoint_timesteps=n,
                     wall_time_s=sum(s.get("wall_time_s", 0.0) for s in meta["segments"]),
-                    eval_history=evaluator.history, best_return=finite_or_none(evaluator.best), final=final)
+                    eval_history=evaluator.history, best_return=evaluator.best, final=final)
         write_meta(run, meta)
     if interrupted:
         raise TrainingInterrupted(run, n, plan.total)

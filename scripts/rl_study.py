@@ -46,6 +46,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from agents.runs import best_evaluation  # noqa: E402
 from uwmanip_gym.atomic import atomic_write_text  # noqa: E402
 from uwmanip_gym.statistics import summarize  # noqa: E402
 
@@ -85,6 +86,12 @@ def _value(x) -> float:
     return math.nan if x is None else float(x)
 
 
+def _mean(values: list[float]) -> float:
+    """The mean of the values that are not NaN (NaN if none is: a metric that does not apply)."""
+    x = np.asarray(values, dtype=float)
+    return float(x[~np.isnan(x)].mean()) if np.any(~np.isnan(x)) else math.nan
+
+
 def _episode_matrix(runs: list[list[dict]], metric: str) -> np.ndarray:
     """runs x evaluation seeds (the seeds in the same order in every run)."""
     return np.array([[_value(e[metric]) for e in sorted(r, key=lambda e: e["eval_seed"])] for r in runs])
@@ -121,13 +128,12 @@ def condition_episodes(trial: dict, env_kwargs: dict) -> list[dict]:
     return [{"eval_seed": e.seed, **{m: e.metrics[m] for m in METRICS}} for e in ev.episodes]
 
 
-def validation_rmse(trial: dict, seeds, env_kwargs: dict) -> float:
+def validation_rmse(controller: str, env_id: str, seeds, env_kwargs: dict) -> float:
     """A controller's mean joint RMSE on the validation episodes the agents were selected on."""
     from baselines import CONTROLLERS
     from uwmanip_gym.evaluation import evaluate
 
-    cfg = trial["config"]
-    ev = evaluate({cfg["policy"]: CONTROLLERS[cfg["source"]].from_env}, cfg["env_id"], list(seeds),
+    ev = evaluate({controller: CONTROLLERS[controller].from_env}, env_id, list(seeds),
                   env_kwargs={"disturbance": "paper", **env_kwargs}, keep_traces=False, progress=False)
     return float(np.mean([e.metrics["joint_rmse"] for e in ev.episodes]))
 
@@ -148,13 +154,11 @@ def per_seed_rows(study: str, trials: list[dict], episodes_of) -> list[dict]:
         cfg = t["config"]
         for condition, eps in episodes_of(t).items():
             run = t["run"] or {}
-            best = max(run.get("eval_history", []), key=lambda h: h.get("train_return", h["return"]), default={})
+            best = best_evaluation(run.get("eval_history", [])) or {}
             rows.append({"study": study, "policy": cfg["policy"], "kind": cfg["kind"], "env_id": cfg["env_id"],
                          "train_seed": "" if cfg["train_seed"] is None else cfg["train_seed"],
                          "condition": condition, "episodes": len(eps),
-                         **{m: float(np.nanmean([_value(e[m]) for e in eps])) if any(e[m] is not None and
-                            not (isinstance(e[m], float) and math.isnan(e[m])) for e in eps) else math.nan
-                            for m in METRICS},
+                         **{m: _mean([_value(e[m]) for e in eps]) for m in METRICS},
                          "train_wall_time_s": run.get("wall_time_s", ""), "train_timesteps": run.get("timesteps", ""),
                          "best_timesteps": best.get("timesteps", "")})
     return rows
@@ -320,7 +324,7 @@ def ship(trial: dict, folder: str, name: str) -> Path:
     from agents.train import export_policy
 
     cfg, run = trial["config"], trial["run"]
-    best = max(run["eval_history"], key=lambda h: h.get("train_return", h["return"]))
+    best = best_evaluation(run["eval_history"])
     meta = {"env_id": cfg["env_id"], "name": name, "seed": cfg["train_seed"], "wall_time_s": run["wall_time_s"],
             "trained_timesteps": run["timesteps"], "validation": best,
             "command": f"uwmanip sweep sweeps/{trial['sweep']}.yml (trial {cfg['key']}, the median of its "
@@ -384,7 +388,8 @@ def main(argv=None) -> int:
         agents = [t for t in trials if t["config"]["kind"] == "agent"]
         if agents:
             run = agents[0]["run"]
-            refs = {t["config"]["policy"]: validation_rmse(t, run["validation_seeds"],
+            refs = {t["config"]["policy"]: validation_rmse(t["config"]["source"], t["config"]["env_id"],
+                                                            run["validation_seeds"],
                                                             {k: v for k, v in run["env_kwargs"].items()
                                                              if k != "disturbance"})
                     for t in trials if t["config"]["kind"] == "controller"}
@@ -394,13 +399,8 @@ def main(argv=None) -> int:
     if args.speed.is_dir():
         sweep_trials = read_trials(args.speed)
         run = next(t["run"] for t in sweep_trials if t["run"])
-        from baselines import CONTROLLERS
-
-        refs = {}
-        for name in ("PID", "SMC", "TSMC+DOB"):
-            fake = {"config": {"policy": name, "source": name, "env_id": run["env_id"]}}
-            refs[name] = validation_rmse(fake, run["validation_seeds"], {})
-        assert set(refs) <= set(CONTROLLERS)
+        refs = {name: validation_rmse(name, run["env_id"], run["validation_seeds"], {})
+                for name in ("PID", "SMC", "TSMC+DOB")}
         ttr += [{"study": "learner speed", **r} for r in time_to_result(sweep_trials, refs)]
         plot_curves(sweep_trials, refs, args.out / "fig_learner_speed.png",
                     "PPO learner configurations: validation RMSE against training time")

@@ -11,6 +11,7 @@ import types
 import gymnasium as gym
 import numpy as np
 import pytest
+from env_spy import EnvSpy
 from gymnasium.wrappers import TimeLimit
 
 import uwmanip_gym
@@ -181,29 +182,11 @@ def test_from_env_works_when_the_true_plant_is_off_limits(cls):
     assert len(tr["t"]) == 701
 
 
-class _Spy:
-    """Stands in for env and env.unwrapped; records every attribute read."""
-
-    def __init__(self, env):
-        object.__setattr__(self, "_env", env)
-        object.__setattr__(self, "read", [])
-
-    @property
-    def unwrapped(self):
-        return self
-
-    def __getattr__(self, name):
-        self.read.append(name)
-        if name in ("plant", "_episode", "episode_spec", "_block", "_draw", "_keys"):
-            raise AssertionError(f"controller read {name}")
-        return getattr(self._env.unwrapped, name)
-
-
 @pytest.mark.parametrize("cls", CLASSES, ids=lambda c: c.name)
 def test_from_env_reads_only_public_design_data(cls):
     env = gym.make(TRK, disturbance="paper")
     env.reset(seed=0)
-    spy = _Spy(env)
+    spy = EnvSpy(env)
     cls.from_env(spy)
     assert set(spy.read) <= DESIGN_ATTRS, spy.read
     assert set(spy.read) >= {"nominal_model", "dt"}

@@ -10,6 +10,7 @@ import math
 import gymnasium as gym
 import numpy as np
 import pytest
+from env_spy import EnvSpy
 
 import uwmanip_gym
 from baselines import CONTROLLERS, CTC, CTCDOB, TSMCDOB, CTCGains
@@ -245,24 +246,6 @@ def test_ctc_is_registered_for_uwmanip_compare():
     assert not hasattr(CTC.from_env(gym.make(TRK)), "disturbance_estimate")   # no observer_error metric for CTC
 
 
-class _Spy:
-    """Stands in for env and env.unwrapped; records every attribute a controller reads."""
-
-    def __init__(self, env):
-        object.__setattr__(self, "_env", env)
-        object.__setattr__(self, "read", [])
-
-    @property
-    def unwrapped(self):
-        return self
-
-    def __getattr__(self, name):
-        self.read.append(name)
-        if name in ("plant", "task", "episode_task", "_block"):
-            raise AssertionError(f"controller read {name}")
-        return getattr(self._env.unwrapped, name)
-
-
 @pytest.mark.parametrize("name", ["CTC", "CTC+DOB", "NMPC", "NMPC+DOB"])
 def test_from_env_reads_only_public_design_data(name):
     from baselines import ALL_CONTROLLERS
@@ -271,7 +254,7 @@ def test_from_env_reads_only_public_design_data(name):
         pytest.importorskip("casadi")
     env = gym.make(TRK, disturbance="paper")
     env.reset(seed=0)
-    spy = _Spy(env)
+    spy = EnvSpy(env)
     ctrl = ALL_CONTROLLERS[name].from_env(spy)
     assert set(spy.read) <= {"nominal_model", "dt", "torque_limits", "obs_layout"}, spy.read
     action, _ = ctrl.predict(env.reset(seed=0)[0], episode_start=[True])

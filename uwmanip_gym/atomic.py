@@ -8,12 +8,14 @@ Ctrl-C included, the temporary file is removed and the target is left as it was.
 from __future__ import annotations
 
 import contextlib
+import json
+import math
 import os
 import tempfile
 from pathlib import Path
 from typing import IO, Iterator
 
-__all__ = ["atomic_open", "atomic_write_bytes", "atomic_write_text"]
+__all__ = ["atomic_open", "atomic_write_bytes", "atomic_write_json", "atomic_write_text", "strict_json"]
 
 _MODES = {"w", "wt", "wb"}
 
@@ -96,3 +98,22 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
     """Write ``data`` to ``path`` atomically (see :func:`atomic_open`)."""
     with atomic_open(path, "wb") as f:
         f.write(data)
+
+
+def strict_json(x):
+    """x with NaN and inf as None (strict JSON has neither) and numpy scalars as Python numbers, recursively
+    through dicts, lists and tuples."""
+    if hasattr(x, "item") and getattr(x, "shape", None) == ():      # numpy scalars
+        x = x.item()
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    if isinstance(x, dict):
+        return {k: strict_json(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [strict_json(v) for v in x]
+    return x
+
+
+def atomic_write_json(path: str | os.PathLike, data) -> None:
+    """Write data as strict JSON (:func:`strict_json`; indented), atomically."""
+    atomic_write_text(path, json.dumps(strict_json(data), indent=1, allow_nan=False))

@@ -9,7 +9,6 @@ realisation depends only on the seed). Metrics come from ``info``, never from th
 from __future__ import annotations
 
 import csv
-import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -217,26 +216,9 @@ class Evaluation:
                 "summary": self.summary(),
                 "episodes": [{"env_id": e.env_id, "policy": e.policy, "seed": e.seed, **e.metrics}
                              for e in self.episodes], **extra}
-        from uwmanip_gym.atomic import atomic_write_text
+        from uwmanip_gym.atomic import atomic_write_json
 
-        atomic_write_text(path, json.dumps(_finite_or_none(data), indent=1, default=_json_default, allow_nan=False))
-
-
-def _finite_or_none(x):
-    """NaN and inf become null: strict JSON has no NaN."""
-    if isinstance(x, float):
-        return x if math.isfinite(x) else None
-    if isinstance(x, dict):
-        return {k: _finite_or_none(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_finite_or_none(v) for v in x]
-    return x
-
-
-def _json_default(x):
-    if isinstance(x, (np.floating, np.integer)):
-        return x.item()
-    raise TypeError(f"not JSON serialisable: {type(x).__name__}")
+        atomic_write_json(path, data)
 
 
 def _fmt(x: float) -> str:

@@ -15,7 +15,6 @@ The folder it fills (what Tune stores as the trial's checkpoint):
 from __future__ import annotations
 
 import json
-import math
 import os
 import shutil
 import socket
@@ -57,21 +56,10 @@ def limit_threads(n: int, torch: bool) -> dict[str, int]:
     return counts
 
 
-def _finite(x: Any) -> Any:
-    """NaN and inf -> None (strict JSON)."""
-    if isinstance(x, float):
-        return x if math.isfinite(x) else None
-    if isinstance(x, dict):
-        return {k: _finite(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_finite(v) for v in x]
-    return x
-
-
 def _write_json(path: Path, data: Any) -> None:
-    from uwmanip_gym.atomic import atomic_write_text
+    from uwmanip_gym.atomic import atomic_write_json
 
-    atomic_write_text(path, json.dumps(_finite(data), indent=1, allow_nan=False, default=float))
+    atomic_write_json(path, data)
 
 
 def _policy_factory(trial: TrialSpec, model: Path | None):
