@@ -8,9 +8,10 @@ memoryless MLP lacks, and a noisy u_k reaches the torque attenuated (white noise
 its step-to-step change by more). The price is lag: a step of u reaches 1 - 1/e of its height after about
 1/alpha control periods.
 
-:class:`LowPassActionVecEnv` applies it in training (outermost but for VecMonitor and VecNormalize, so that the
-training reward and a residual controller see the executed action); :class:`LowPassActionWrapper` is the
-single-env version for rl-zoo3's ``env_wrapper`` (``{agents.action_filter.LowPassActionWrapper: {alpha: 0.3}}``);
+:class:`agents.vec_wrappers.LowPassActionVecEnv` applies it in training (outermost but for VecMonitor and
+VecNormalize, so that the training reward and a residual controller see the executed action);
+:class:`LowPassActionWrapper` is the single-env version for rl-zoo3's ``env_wrapper``
+(``{agents.action_filter.LowPassActionWrapper: {alpha: 0.3}}``);
 :class:`LowPass` is the state both use and what :class:`agents.policy.AgentPolicy` keeps per row when it acts.
 """
 
@@ -22,9 +23,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
-from stable_baselines3.common.vec_env import VecEnvWrapper
 
-__all__ = ["LowPass", "LowPassActionVecEnv", "LowPassActionWrapper", "check_alpha"]
+__all__ = ["LowPass", "LowPassActionWrapper", "check_alpha"]
 
 
 def check_alpha(alpha: Any) -> float:
@@ -87,28 +87,3 @@ class LowPassActionWrapper(gym.Wrapper):
         a = self.filter.apply(np.asarray(action).reshape(1, 3))[0]
         obs, reward, terminated, truncated, info = self.env.step(a.astype(np.float32))
         return _with_previous(obs, self.filter.previous[0]), reward, terminated, truncated, info
-
-
-class LowPassActionVecEnv(VecEnvWrapper):
-    """The low-pass action over an SB3 VecEnv (rows of finished episodes restart from zero)."""
-
-    def __init__(self, venv, alpha: float = 0.3):
-        super().__init__(venv, observation_space=_space(venv.observation_space))
-        self.filter = LowPass(alpha)
-
-    def reset(self):
-        obs = self.venv.reset()
-        self.filter.reset(self.num_envs)
-        return _with_previous(obs, self.filter.previous)
-
-    def step_async(self, actions: np.ndarray) -> None:
-        self.venv.step_async(self.filter.apply(actions).astype(np.float32))
-
-    def step_wait(self):
-        obs, rewards, dones, infos = self.venv.step_wait()
-        for i in np.nonzero(dones)[0]:
-            if "terminal_observation" in infos[i]:
-                infos[i]["terminal_observation"] = _with_previous(infos[i]["terminal_observation"],
-                                                                  self.filter.previous[i])
-        self.filter.previous[np.asarray(dones, dtype=bool)] = 0.0
-        return _with_previous(obs, self.filter.previous), rewards, dones, infos

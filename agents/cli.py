@@ -90,16 +90,11 @@ def compare(args: argparse.Namespace) -> int:
     if error:
         print(f"uwmanip compare: {error}", file=sys.stderr)
         return 2
-    import matplotlib
-
-    matplotlib.use("Agg")                          # files only, no window
-    import uwmanip_gym.plotting as plots
     from baselines import ALL_CONTROLLERS as CONTROLLERS
     from baselines import MPC_CONTROLLERS
-    from baselines.claims import paper_claims
-    from uwmanip_gym.atomic import atomic_write_text
     from uwmanip_gym.evaluation import Evaluation, evaluate
 
+    from agents.figures import FigureError, FigureWorkers, figure_episodes
     from agents.pretrained import PRETRAINED, display_name
 
     env_ids = [TASK_IDS[t] for t in args.tasks]
@@ -128,22 +123,51 @@ def compare(args: argparse.Namespace) -> int:
         print(f"uwmanip compare: none of the policies {args.policies} runs on {idle} (a shipped agent runs only "
               f"on its own task: {sorted(PRETRAINED)})", file=sys.stderr)
         return 2
-    policies = list(dict.fromkeys(name for pol in per_env.values() for name in pol))
     seeds = list(range(args.seed_start, args.seed_start + args.seeds))
-    out = Path(args.out)
-    t0 = time.perf_counter()
-    episodes = []
-    for env_id in env_ids:
-        episodes += evaluate(per_env[env_id], env_id, seeds, env_kwargs={"disturbance": args.disturbance},
-                             progress=not args.no_progress, keep_traces=seeds[:FIGURE_SEEDS],
-                             batched=False if args.per_episode else None).episodes
-    ev = Evaluation(episodes)
-    wall = time.perf_counter() - t0
+    # the figures of each task are drawn in worker processes while the next task runs (agents/figures.py)
+    with FigureWorkers(0 if args.no_figures else None) as figures:
+        t0 = time.perf_counter()
+        episodes = []
+        for env_id in env_ids:
+            episodes += evaluate(per_env[env_id], env_id, seeds, env_kwargs={"disturbance": args.disturbance},
+                                 progress=not args.no_progress, keep_traces=seeds[:FIGURE_SEEDS],
+                                 batched=False if args.per_episode else None).episodes
+            if not args.no_figures:
+                for figure in _figures(env_id, seeds[0]):
+                    figures.submit(figure_episodes(episodes, env_id, figure[1], figure[2].get("seed")), env_id,
+                                   figure)
+        wall = time.perf_counter() - t0
+        try:
+            _report(args, Evaluation(episodes), env_ids, per_env, seeds, wall, figures)
+        except FigureError as err:
+            print(f"uwmanip compare: {err}", file=sys.stderr)
+            return 1
+    return 0
 
+
+def _figures(env_id: str, seed: int) -> list[tuple[str, str, dict]]:
+    """compare's figures of one task: (file name, uwmanip_gym.plotting function, keyword arguments)."""
+    stem = "position" if env_id == TASK_IDS["position"] else "track"
+    figures = [(f"fig_{stem}_joint_errors.png", "plot_joint_errors", {}),
+               (f"fig_{stem}_torques.png", "plot_torques", {"seed": seed})]
+    if stem == "track":
+        figures.append(("fig_track_tip_path.png", "plot_tip_paths", {"seed": seed}))
+    return figures
+
+
+def _report(args: argparse.Namespace, ev, env_ids: list[str], per_env: dict[str, dict], seeds: list[int],
+            wall: float, figures) -> None:
+    """compare's tables, files and printout once every episode ran; the figures come from ``figures``."""
+    from baselines.claims import paper_claims
+    from uwmanip_gym.atomic import atomic_open, atomic_write_text
+
+    out = Path(args.out)
+    policies = list(dict.fromkeys(name for pol in per_env.values() for name in pol))
     table = ev.table()
     paired = [ev.paired(m, "TSMC+DOB", other, env_id) for env_id in env_ids for m in PAIRED_METRICS
               for other in per_env[env_id] if other != "TSMC+DOB" and "TSMC+DOB" in per_env[env_id]]
     claims = paper_claims(ev)
+    pngs = figures.results() if not args.no_figures else {}
     out.mkdir(parents=True, exist_ok=True)         # only now: a refused or failed run leaves no empty folder
     ev.to_csv(out / "episodes.csv")
     _write_csv(out / "summary.csv", ev.summary())
@@ -156,21 +180,15 @@ def compare(args: argparse.Namespace) -> int:
              "", table, "", "## The paper's claims", "", "| claim | verdict | evidence |", "|---|---|---|"]
     lines += [f"| {c['claim']} | {c['verdict']} | {c['evidence']} |" for c in claims]
     atomic_write_text(out / "report.md", "\n".join(lines) + "\n")
-
-    if not args.no_figures:
-        for env_id in env_ids:
-            stem = "position" if env_id == TASK_IDS["position"] else "track"
-            plots.plot_joint_errors(ev, env_id, out / f"fig_{stem}_joint_errors.png")
-            plots.plot_torques(ev, env_id, out / f"fig_{stem}_torques.png", seed=seeds[0])
-            if stem == "track":
-                plots.plot_tip_paths(ev, env_id, out / "fig_track_tip_path.png", seed=seeds[0])
+    for name, png in pngs.items():
+        with atomic_open(out / name, "wb") as f:
+            f.write(png)
     print(table)
     print()
     for c in claims:
         print(f"[{c['verdict']:>13}] {c['claim']}  ({c['evidence']})")
     print(f"\n{len(ev.episodes)} episodes in {wall:.1f} s; results in {out}/ (report.md, summary.csv, "
           f"episodes.csv, paired.csv, results.json{', figures' if not args.no_figures else ''})")
-    return 0
 
 
 def train_command(args: argparse.Namespace) -> int:

@@ -18,7 +18,7 @@ from typing import Any
 __all__ = ["EXPORT_FILES", "check_export", "export_policy"]
 
 # What an exported agent folder holds; export replaces these files and nothing else.
-EXPORT_FILES = ("model.zip", "obs_rms.npz", "policy.json")
+EXPORT_FILES = ("model.zip", "actor.npz", "obs_rms.npz", "policy.json")
 EXPORT_NAME = re.compile(r"[a-z0-9][a-z0-9_]*")
 
 
@@ -48,7 +48,7 @@ def check_export(name: Any, overwrite: bool = False, key: tuple[str, str] | None
 
     Export writes only ``agents/pretrained/NAME`` with NAME of lower-case letters, digits and "_" (no path).
     An existing NAME is replaced only with ``overwrite`` and only if export wrote it (it holds nothing but
-    model.zip, obs_rms.npz and policy.json); then only those files are replaced.
+    model.zip, actor.npz, obs_rms.npz and policy.json); then only those files are replaced.
 
     Args:
         name: the folder name.

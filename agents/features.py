@@ -25,11 +25,10 @@ from typing import Any, Mapping
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
-from stable_baselines3.common.vec_env import VecEnvWrapper
 
 from uwmanip_gym import ObsLayout
 
-__all__ = ["FEATURE_KINDS", "ErrorFeatures", "ErrorFeaturesWrapper", "FeatureMap", "TaskScaledFeaturesWrapper",
+__all__ = ["FEATURE_KINDS", "ErrorFeaturesWrapper", "FeatureMap", "TaskScaledFeaturesWrapper",
            "error_features", "task_scaled_features"]
 
 FEATURE_KINDS = ("errors", "task_scaled")
@@ -117,28 +116,6 @@ class FeatureMap:
     def space(self, layout: ObsLayout) -> spaces.Box:
         low = np.full(layout.size + self.extra(), -np.inf, dtype=np.float32)
         return spaces.Box(low, -low, dtype=np.float32)
-
-
-class ErrorFeatures(VecEnvWrapper):
-    """Applies a feature map (default: the error features) to a VecEnv's observations."""
-
-    def __init__(self, venv, layout: ObsLayout, features: FeatureMap | None = None):
-        self.layout = layout
-        self.features = features or FeatureMap()
-        super().__init__(venv, observation_space=self.features.space(layout))
-
-    def reset(self):
-        return self.features(self.venv.reset(), self.layout)
-
-    def step_async(self, actions) -> None:
-        self.venv.step_async(actions)
-
-    def step_wait(self):
-        obs, rewards, dones, infos = self.venv.step_wait()
-        for i in np.nonzero(dones)[0]:
-            if "terminal_observation" in infos[i]:
-                infos[i]["terminal_observation"] = self.features(infos[i]["terminal_observation"], self.layout)
-        return self.features(obs, self.layout), rewards, dones, infos
 
 
 class ErrorFeaturesWrapper(gym.ObservationWrapper):

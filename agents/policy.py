@@ -6,23 +6,34 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from stable_baselines3 import PPO, SAC, TD3
 
 from agents.action_filter import LowPass
+from agents.actor import ACTOR_FILE, MLPActor, file_sha256
 from agents.features import FeatureMap
 from agents.residual import combine, make_controller
 from baselines.controller import require_finite
 from uwmanip_gym import ObsLayout
 
-__all__ = ["ALGORITHMS", "AgentPolicy", "InferenceModel", "double_precision"]
+__all__ = ["ALGORITHMS", "ActorModel", "AgentPolicy", "InferenceModel", "algorithm", "double_precision"]
 
-ALGORITHMS = {"sac": SAC, "td3": TD3, "ppo": PPO}
+ALGORITHMS = ("ppo", "sac", "td3")
 META_FILE = "policy.json"
+
+
+def algorithm(name: str):
+    """The SB3 algorithm class of ``name`` (one of ALGORITHMS); imports SB3 (and torch) on first use."""
+    from stable_baselines3 import PPO, SAC, TD3
+
+    classes = {"ppo": PPO, "sac": SAC, "td3": TD3}
+    if name not in classes:
+        raise ValueError(f"algo must be one of {list(ALGORITHMS)}, got {name!r}")
+    return classes[name]
 
 
 def _to_double(module, inputs):
@@ -36,7 +47,10 @@ def double_precision(policy):
 
     # rebuilt from its constructor and weights, as SB3's own BasePolicy.load does (a deepcopy fails right after
     # training: the policy then holds non-leaf tensors of its last action distribution)
-    policy64 = type(policy)(**policy._get_constructor_parameters())
+    import torch as th
+
+    with th.random.fork_rng(devices=[]):          # the constructor draws initial weights: leave the user's
+        policy64 = type(policy)(**policy._get_constructor_parameters())   # torch generator where it was
     policy64.load_state_dict(policy.state_dict())
     policy64 = policy64.double()
     for module in policy64.modules():
@@ -108,6 +122,71 @@ class InferenceModel:
         shutil.copyfile(self.path, path)
 
 
+class ActorModel:
+    """An agent's ``model.zip`` for acting without torch: the network's weights from the ``actor.npz`` next to
+    it (agents/actor.py), its spaces, and ``save`` (a copy of the model file). ``policy`` (the SB3 network, for
+    stochastic actions or inspection) loads the model file through torch when first asked for.
+
+    Attributes:
+        actor: the :class:`agents.actor.MLPActor`.
+        observation_space, action_space: the model's spaces (Boxes).
+        path: the model file.
+    """
+
+    batched = True
+
+    def __init__(self, path: str | Path, actor: MLPActor):
+        from gymnasium import spaces
+
+        self.path = Path(path)
+        self.actor = actor
+        self.observation_space = spaces.Box(actor.obs_low, actor.obs_high, dtype=np.float32)
+        self.action_space = spaces.Box(actor.action_low, actor.action_high, dtype=np.float32)
+        self._inference: InferenceModel | None = None
+
+    @property
+    def policy(self):
+        if self._inference is None:
+            import torch as th
+
+            with th.random.fork_rng(devices=[]):      # building the network draws initial weights: leave the
+                self._inference = InferenceModel(self.path)   # user's torch generator where it was
+        return self._inference.policy
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = False):
+        """SB3's ``predict`` on network inputs (the deterministic action from the arrays, in float64 then
+        float32; a stochastic one through torch)."""
+        if not deterministic:
+            return self.policy.predict(observation, state, episode_start, deterministic)
+        return self.actor(observation).astype(np.float32), state
+
+    def save(self, path: str | Path, exclude=None) -> None:
+        import shutil
+
+        shutil.copyfile(self.path, path)
+
+
+def _actor_next_to(model_file: Path) -> MLPActor | None:
+    """The actor.npz beside model_file if it was taken from that very file, else None (a stale or unreadable
+    one warns: the network is then loaded through torch)."""
+    import warnings
+
+    path = model_file.parent / ACTOR_FILE
+    if not path.is_file():
+        return None
+    try:
+        actor = MLPActor.load(path)
+    except ValueError as err:
+        warnings.warn(f"{err}; loading the network through torch instead", RuntimeWarning, stacklevel=3)
+        return None
+    if actor.source_sha256 != file_sha256(model_file):
+        warnings.warn(f"{path} was not taken from {model_file} (the model file changed); loading the network "
+                      f"through torch instead (AgentPolicy.save writes a fresh actor.npz)", RuntimeWarning,
+                      stacklevel=3)
+        return None
+    return actor
+
+
 def _trained_layout(model, features: FeatureMap | None, filtered: bool = False) -> ObsLayout | None:
     """The observation layout whose size matches the model's input (less what the feature map and the low-pass
     action add), if any."""
@@ -136,6 +215,10 @@ class AgentPolicy:
         features: the :class:`agents.features.FeatureMap` the agent sees (True: the error features), or
             None/False for the raw observation.
         action_filter: the low-pass action's alpha (agents/action_filter.py; its state is kept per row), or None.
+
+    The deterministic action comes from the network's weights as arrays (:class:`agents.actor.MLPActor`: no
+    torch, each row's action independent of its batch) whenever the network is a plain MLP; other networks, and
+    stochastic actions, go through torch in float64.
     """
 
     batched = True          # predict takes (N, obs) batches; the residual controller keeps per-row state
@@ -147,6 +230,10 @@ class AgentPolicy:
                  epsilon: float = 1e-8, residual: tuple[str, float] | None = None, design=None,
                  features: FeatureMap | bool | None = False, action_filter: float | None = None):
         self.model = model
+        if isinstance(model, ActorModel):
+            self.actor: MLPActor | None = model.actor
+        else:
+            self.actor = MLPActor.from_sb3(model.policy) if hasattr(model, "policy") else None
         if action_filter is not None and residual is not None:
             raise ValueError("the low-pass action filters a plain agent's action, not a residual agent's")
         self.low_pass = LowPass(action_filter) if action_filter is not None else None
@@ -170,16 +257,18 @@ class AgentPolicy:
             self.controller = make_controller(residual[0], getattr(design, "unwrapped", design))
 
     def _network(self):
-        """The SB3 policy network in float64 (built once): each row's action then does not depend on the batch
-        it is computed in (float32 matrix products round differently for different batch sizes), so a batched
-        evaluation equals the per-episode one; the actions differ from float32 inference by about 1e-7."""
+        """The SB3 policy network in float64 (built once), for the networks the arrays cannot reproduce and for
+        stochastic actions; the actions differ from float32 inference by about 1e-7."""
         if getattr(self, "_policy64", None) is None:
             self._policy64 = double_precision(self.model.policy)
         return self._policy64
 
     def _act(self, x: np.ndarray, deterministic: bool) -> np.ndarray:
         """The network's action(s) for network input(s) x, as SB3's ``predict`` gives them (clipped to the action
-        space, or unscaled for squashed policies), computed on ``inference_threads`` torch threads."""
+        space, or unscaled for squashed policies): from the arrays when deterministic, else computed on
+        ``inference_threads`` torch threads."""
+        if deterministic and self.actor is not None:
+            return self.actor(x)
         import torch as th
 
         net = self._network()
@@ -236,6 +325,8 @@ class AgentPolicy:
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
         self.model.save(folder / "model.zip", exclude=["replay_buffer", "rollout_buffer"])
+        if self.actor is not None:                    # the arrays of the file just written, for torch-free acting
+            dataclasses.replace(self.actor, source_sha256=file_sha256(folder / "model.zip")).save(folder / ACTOR_FILE)
         meta = {"algo": algo, "residual": list(self.residual) if self.residual else None,
                 "features": self.features.to_json() if self.features is not None else False,
                 "clip_obs": self.clip_obs, "epsilon": self.epsilon,
@@ -248,11 +339,16 @@ class AgentPolicy:
     @classmethod
     def load(cls, folder: str | Path, design=None, trainable: bool = False) -> "AgentPolicy":
         """The agent in ``folder``; its ``model`` is the whole SB3 algorithm with ``trainable=True``, else an
-        :class:`InferenceModel` (the policy network alone, which is all acting needs, and loads faster)."""
+        :class:`ActorModel` (the network's arrays from actor.npz: no torch) or, for a folder without a current
+        actor.npz, an :class:`InferenceModel` (the policy network alone, which is all acting needs)."""
         folder = Path(folder)
         meta = json.loads((folder / META_FILE).read_text())
-        model = ALGORITHMS[meta["algo"]].load(folder / "model.zip", device="cpu") if trainable \
-            else InferenceModel(folder / "model.zip")
+        if trainable:
+            model = algorithm(meta["algo"]).load(folder / "model.zip", device="cpu")
+        else:
+            actor = _actor_next_to(folder / "model.zip")
+            model = ActorModel(folder / "model.zip", actor) if actor is not None \
+                else InferenceModel(folder / "model.zip")
         obs_rms = None
         if meta.get("normalized_obs") and not (folder / "obs_rms.npz").exists():   # never act unnormalised
             raise FileNotFoundError(f"{folder / 'obs_rms.npz'} is missing: the agent was trained on normalised "

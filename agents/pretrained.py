@@ -1,7 +1,8 @@
 """The trained agents shipped with the package, as self-contained policies.
 
-Each folder of ``agents/pretrained/`` holds one agent (``model.zip``, the observation statistics and
-``policy.json`` with the env id, the algorithm name, the exact training command and its wall time).
+Each folder of ``agents/pretrained/`` holds one agent (``model.zip``, its network's weights as arrays in
+``actor.npz`` for acting without torch (agents/actor.py), the observation statistics and ``policy.json`` with the
+env id, the algorithm name, the exact training command and its wall time).
 ``SHIPPED_AGENTS`` is the manifest of the agents the package ships: ``PRETRAINED`` always lists them by
 ``(env_id, algo)`` (a residual agent's algo name contains "residual"), and reading an entry whose files are
 missing (a broken installation) raises :class:`MissingAgentError` instead of leaving the agent out. Folders of
@@ -29,7 +30,7 @@ SHIPPED_AGENTS: dict[str, tuple[str, str]] = {
     "position_ppo": ("UWManip-Position-v0", "ppo"),
     "position_ppo_residual_tsmc": ("UWManip-Position-v0", "ppo-residual-tsmc+dob"),
 }
-AGENT_FILES = ("model.zip", "obs_rms.npz", "policy.json")
+AGENT_FILES = ("model.zip", "actor.npz", "obs_rms.npz", "policy.json")   # actor.npz: agents/actor.py
 # the shipped agents that act on their features without observation statistics (no obs_rms.npz)
 UNNORMALISED_AGENTS: frozenset[str] = frozenset({"track_ppo", "track_ppo_smooth", "position_ppo"})
 

@@ -10,12 +10,11 @@ from __future__ import annotations
 
 import gymnasium as gym
 import numpy as np
-from stable_baselines3.common.vec_env import VecEnvWrapper
 
 from baselines import CONTROLLERS
 from baselines.controller import Controller
 
-__all__ = ["ResidualVecEnv", "ResidualWrapper", "combine", "make_controller"]
+__all__ = ["ResidualWrapper", "combine", "make_controller"]
 
 
 def make_controller(name: str, design) -> Controller:
@@ -64,31 +63,3 @@ class ResidualWrapper(gym.Wrapper):
         obs, reward, terminated, truncated, info = self.env.step(combine(a_ctrl, action, self.scale))
         self._obs = obs
         return obs, reward, terminated, truncated, info
-
-
-class ResidualVecEnv(VecEnvWrapper):
-    """The residual wrapper over an SB3 VecEnv of uwmanip arms (the controller acts on the whole batch)."""
-
-    def __init__(self, venv, design, controller: str = "TSMC+DOB", scale: float = 0.2):
-        super().__init__(venv)
-        self.controller = make_controller(controller, design)
-        self.controller_name = controller
-        self.scale = _check_scale(scale)
-        self._obs: np.ndarray | None = None
-        self._starts = np.ones(self.num_envs, dtype=bool)
-
-    def reset(self):
-        self._obs = self.venv.reset()
-        self.controller.reset(self.num_envs)
-        self._starts[:] = True
-        return self._obs
-
-    def step_async(self, actions: np.ndarray) -> None:
-        a_ctrl, _ = self.controller.predict(self._obs, episode_start=self._starts)
-        self.venv.step_async(combine(a_ctrl, actions, self.scale))
-
-    def step_wait(self):
-        obs, rewards, dones, infos = self.venv.step_wait()
-        self._obs = obs
-        self._starts = np.asarray(dones, dtype=bool).copy()   # same-step autoreset: obs of done rows is new
-        return obs, rewards, dones, infos

@@ -59,13 +59,11 @@ from stable_baselines3.common.noise import NormalActionNoise
 from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
-from agents.action_filter import LowPassActionVecEnv
 from agents.config import HYPERPARAMS_DIR, TrainConfig, load_config, to_yaml
 from agents.export import EXPORT_FILES, check_export, export_policy
-from agents.features import ErrorFeatures
 from agents.rewards import TrainingRewardVecEnv
-from agents.policy import ALGORITHMS, AgentPolicy
-from agents.residual import ResidualVecEnv
+from agents.policy import ALGORITHMS, AgentPolicy, algorithm
+from agents.vec_wrappers import ErrorFeatures, LowPassActionVecEnv, ResidualVecEnv
 from agents.runs import (CHECKPOINT, RUN_FILE, make_run_dir, save_checkpoint, save_policy_dir,
                          swap_dir, write_meta)
 from agents.vec_env import make_sb3_vec_env
@@ -513,11 +511,11 @@ def _build_model(plan: RunPlan, venv, segment: int):
         kwargs = cfg.algo_kwargs()
         if algo == "td3" and cfg.noise_type == "normal":
             kwargs["action_noise"] = NormalActionNoise(np.zeros(3), cfg.noise_std * np.ones(3))
-        model = ALGORITHMS[algo](cfg.policy, venv, seed=plan.seed, device="cpu", verbose=0,
+        model = algorithm(algo)(cfg.policy, venv, seed=plan.seed, device="cpu", verbose=0,
                                  policy_kwargs=cfg.parsed_policy_kwargs(), **kwargs)
     else:
         ck = plan.resume / CHECKPOINT
-        model = ALGORITHMS[algo].load(ck / "model.zip", env=venv, device="cpu")
+        model = algorithm(algo).load(ck / "model.zip", env=venv, device="cpu")
         if hasattr(model, "replay_buffer"):
             if not (ck / "replay_buffer.pkl").exists():
                 raise ValueError(f"{plan.resume}: {CHECKPOINT}/ lacks the replay buffer of this {algo.upper()} run")

@@ -1,9 +1,9 @@
 """Speed of the evaluation: the batched path against the raw vector env and against the per-episode path.
 
-    python benchmarks/bench_eval.py             # about three minutes (the per-episode `uwmanip compare` is most)
+    python benchmarks/bench_eval.py             # about three minutes (the per-episode paths are most of it)
     python benchmarks/bench_eval.py --quick     # no `uwmanip compare` runs
     python benchmarks/bench_eval.py --memory    # also the peak memory of `uwmanip compare --seeds 1000`
-    python benchmarks/bench_eval.py --against bbb3a62   # also `uwmanip compare` of that revision, side by side
+    python benchmarks/bench_eval.py --against bbb3a62   # also that revision side by side (about 5 more minutes)
 
 Measured side by side in one run, on the tracking task with the "paper" disturbances:
 * the raw throughput of the native vector env with N = 30 sub-envs stepping zero actions over full episodes;
@@ -11,13 +11,16 @@ Measured side by side in one run, on the tracking task with the "paper" disturba
   the batch, its arithmetic included) and per episode (``batched=False``, the single env, one episode at a time);
 * ``uwmanip compare`` with its defaults (both tasks, 30 seeds, every controller and shipped agent, figures), as
   a whole command, batched and with ``--per-episode``;
-* the robustness sweep of notebooks/03_robustness.ipynb on its former grid (4 groups x 6 scales x 10 seeds), both
-  ways;
+* the robustness sweep of notebooks/03_robustness.ipynb on its former grid (4 groups x 6 scales x 10 seeds, the
+  controllers and two agents), both ways, each in a fresh process (imports included, as a notebook build has them);
 * with ``--memory``: the peak resident memory of ``uwmanip compare --seeds 1000`` (both tasks, no figures);
 * with ``--against REV``: ``uwmanip compare`` with the defaults of git revision REV (checked out into a temporary
   worktree, run with this interpreter and its packages; its numba cache warmed by a first run), against this
-  code's ``compare`` on the same policies, and per episode against this code's defaults.
-Every rate is the best of a few repeats; the ratios are taken within the run.
+  code's ``compare`` on the same policies (alternating, the best of two each), per episode against this code's
+  defaults, and REV's robustness sweep against this code's.
+Every rate and time is the best of a few repeats; the ratios are taken within the run. Each command runs in a
+fresh process: its wall time includes the imports, numba's cache loads and (for this code) the figure workers,
+which use a second core while the command evaluates.
 """
 
 from __future__ import annotations
@@ -35,7 +38,7 @@ import gymnasium as gym
 import numpy as np
 
 import uwmanip_gym  # noqa: F401  (registers the envs)
-from baselines import CONTROLLERS, TSMCDOB
+from baselines import TSMCDOB
 from uwmanip_gym.evaluation import evaluate
 
 ENV_ID = "UWManip-Track-v0"
@@ -103,8 +106,15 @@ def compare_policies(out_dir: str) -> list[str]:
         return list(json.load(f)["settings"]["policies"])
 
 
-def against_revision(rev: str, tmp: str, res: dict) -> None:
-    """`uwmanip compare` (defaults) of git revision rev against this code on the same policies."""
+def _best_of(repeats: int, args: list[str], **kwargs) -> tuple[float, float]:
+    """The shortest wall time and reported evaluation time of `repeats` runs of a command."""
+    runs = [command_seconds(args, **kwargs)[:2] for _ in range(repeats)]
+    return min(r[0] for r in runs), min(r[1] for r in runs)
+
+
+def against_revision(rev: str, tmp: str, res: dict, repeats: int = 2) -> None:
+    """`uwmanip compare` (defaults) and the robustness sweep of git revision rev against this code on the same
+    policies; each command the best of `repeats` runs, alternating old and new."""
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     tree = os.path.join(tmp, "rev")
     subprocess.run(["git", "-C", root, "worktree", "add", "--detach", tree, rev], check=True, capture_output=True)
@@ -112,14 +122,20 @@ def against_revision(rev: str, tmp: str, res: dict) -> None:
         old: dict = {}
         common = ["compare", "--no-progress", "--out"]
         command_seconds(common + [f"{tmp}/old0"], source=tree)                  # compiles its kernels once
-        res["rev_wall"], res["rev_eval"], _ = command_seconds(common + [f"{tmp}/old"], source=tree, stats=old)
-        policies = compare_policies(f"{tmp}/old")
+        command_seconds(common + [f"{tmp}/old1"], source=tree, stats=old)
+        policies = compare_policies(f"{tmp}/old1")
         new: dict = {}
-        res["same_wall"], res["same_eval"], _ = command_seconds(common + [f"{tmp}/new", "--policies", *policies],
-                                                                stats=new)
+        command_seconds(common + [f"{tmp}/new1", "--policies", *policies], stats=new)
+        res["rev_wall"] = res["rev_eval"] = res["same_wall"] = res["same_eval"] = float("inf")
+        for i in range(repeats):
+            wall, ev, _ = command_seconds(common + [f"{tmp}/old"], source=tree)
+            res["rev_wall"], res["rev_eval"] = min(res["rev_wall"], wall), min(res["rev_eval"], ev)
+            wall, ev, _ = command_seconds(common + [f"{tmp}/new", "--policies", *policies])
+            res["same_wall"], res["same_eval"] = min(res["same_wall"], wall), min(res["same_eval"], ev)
         res["rev_episodes"], res["same_episodes"] = old.get("episodes"), new.get("episodes")
-        print(f"\n| `uwmanip compare` at {rev} against this code, its policies ({', '.join(policies)}) | {rev} | "
-              "this code | ratio |")
+        res["rev_robustness_s"], rev_policies = robustness_seconds("per-episode", source=tree)
+        print(f"\n| `uwmanip compare` at {rev} against this code, its policies ({', '.join(policies)}); best of "
+              f"{repeats} | {rev} | this code | ratio |")
         print("|---|---|---|---|")
         print(f"| whole command, s ({res['rev_episodes']} vs {res['same_episodes']} episodes) | {res['rev_wall']:.1f} "
               f"| {res['same_wall']:.1f} | {res['rev_wall'] / res['same_wall']:.1f}x |")
@@ -130,38 +146,61 @@ def against_revision(rev: str, tmp: str, res: dict) -> None:
             per_new = res["compare_wall"] / res["compare_episodes"]
             print(f"| whole command per episode, this code's defaults ({res['compare_episodes']} episodes), ms | "
                   f"{1e3 * per_old:.0f} | {1e3 * per_new:.0f} | {per_old / per_new:.1f}x |")
+        if "robustness_batched_s" in res:
+            print(f"| robustness sweep of notebook 03 (former grid, {', '.join(rev_policies)}), s | "
+                  f"{res['rev_robustness_s']:.1f} | {res['robustness_batched_s']:.1f} | "
+                  f"{res['rev_robustness_s'] / res['robustness_batched_s']:.1f}x |")
     finally:
         subprocess.run(["git", "-C", root, "worktree", "remove", "--force", tree], check=False, capture_output=True)
 
 
-def robustness_seconds(batched: bool | None) -> float:
-    """The sweep of the robustness notebook on its former grid (the controllers and the shipped Track agents)."""
-    import dataclasses
+ROBUSTNESS_POLICIES = ("PID", "SMC", "TSMC+DOB", "PPO", "PPO+res(TSMC+DOB)")   # in this code and at bbb3a62
 
-    from agents import PRETRAINED, load_pretrained
-    from agents.pretrained import display_name
-    from uwmanip_gym import PROFILES
+# The sweep of notebooks/03_robustness.ipynb on its former grid, as a script (run in a fresh process, of this
+# code or of another revision): argv = mode ("batched" or "per-episode"), then the policies.
+_ROBUSTNESS = """
+import dataclasses, inspect, sys, time
+t0 = time.perf_counter()
+import uwmanip_gym
+from uwmanip_gym import PROFILES
+from uwmanip_gym.evaluation import evaluate
+from baselines import CONTROLLERS
+from agents.pretrained import PRETRAINED, display_name, load_pretrained
+ENV = "UWManip-Track-v0"
+mode, names = sys.argv[1], sys.argv[2:]
+paper = PROFILES["paper"]
+groups = {"ocean current": ("current_speed", "current_std", "current_vertical_std"),
+          "parameter uncertainty": ("mass_uncertainty", "hydro_uncertainty", "payload_range", "payload_change_mass"),
+          "sensor noise": ("q_noise_std", "qd_noise_std")}
+def scaled(group, k):
+    full = paper.scaled(k)
+    return full if group == "all" else dataclasses.replace(paper, **{f: getattr(full, f) for f in groups[group]})
+policies = {n: CONTROLLERS[n].from_env for n in names if n in CONTROLLERS}
+for (env_id, algo) in PRETRAINED:
+    if env_id == ENV and display_name(algo) in names:
+        policies[display_name(algo)] = (lambda e, a=algo: load_pretrained(ENV, a, env=e))
+kwargs = {"batched": False} if mode == "per-episode" else {}
+if kwargs and "batched" not in inspect.signature(evaluate).parameters:
+    kwargs = {}                                  # a revision before the batched path: per episode anyway
+for group in list(groups) + ["all"]:
+    for k in (0.0, 1.0, 2.0, 3.0, 4.0, 6.0):
+        evaluate(policies, ENV, range(10), env_kwargs={"disturbance": scaled(group, k)}, keep_traces=False,
+                 progress=False, **kwargs)
+print("seconds", time.perf_counter() - t0)
+print("policies", "|".join(policies))
+"""
 
-    paper = PROFILES["paper"]
-    groups = {"ocean current": ("current_speed", "current_std", "current_vertical_std"),
-              "parameter uncertainty": ("mass_uncertainty", "hydro_uncertainty", "payload_range",
-                                        "payload_change_mass"),
-              "sensor noise": ("q_noise_std", "qd_noise_std")}
 
-    def scaled(group, k):
-        full = paper.scaled(k)
-        return full if group == "all" else dataclasses.replace(paper, **{f: getattr(full, f) for f in groups[group]})
-
-    policies = {name: CONTROLLERS[name].from_env for name in ("PID", "SMC", "TSMC+DOB")}
-    for (env_id, algo) in PRETRAINED:
-        if env_id == ENV_ID:
-            policies[display_name(algo)] = (lambda e, a=algo: load_pretrained(ENV_ID, a, env=e))
-    t = time.perf_counter()
-    for group in list(groups) + ["all"]:
-        for k in (0.0, 1.0, 2.0, 3.0, 4.0, 6.0):
-            evaluate(policies, ENV_ID, range(10), env_kwargs={"disturbance": scaled(group, k)}, keep_traces=False,
-                     progress=False, batched=batched)
-    return time.perf_counter() - t
+def robustness_seconds(mode: str, source: str | None = None) -> tuple[float, list[str]]:
+    """Wall time of the robustness sweep (imports included) in a fresh process of this code or of the code in
+    ``source``, with ROBUSTNESS_POLICIES; and the policies it ran (a revision may lack one)."""
+    env = {**os.environ, "PYTHONWARNINGS": "ignore"}
+    if source is not None:
+        env["PYTHONPATH"] = source
+    out = subprocess.run([sys.executable, "-c", _ROBUSTNESS, mode, *ROBUSTNESS_POLICIES], check=True, env=env,
+                         capture_output=True, text=True, cwd=source).stdout
+    seconds = float(re.search(r"seconds ([0-9.]+)", out).group(1))
+    return seconds, re.search(r"policies (.*)", out).group(1).split("|")
 
 
 def main() -> None:
@@ -188,12 +227,13 @@ def main() -> None:
         with tempfile.TemporaryDirectory() as tmp:
             common = ["compare", "--no-progress", "--out"]
             counted: dict = {}
-            res["compare_wall"], res["compare_eval"], _ = command_seconds(common + [f"{tmp}/a"], stats=counted)
+            command_seconds(common + [f"{tmp}/a"], stats=counted)                 # warm: numba's cache
             res["compare_episodes"] = counted.get("episodes")
-            res["compare_per_episode_wall"], res["compare_per_episode_eval"], _ = command_seconds(
-                common + [f"{tmp}/b", "--per-episode"])
-            res["robustness_batched_s"] = robustness_seconds(None)
-            res["robustness_per_episode_s"] = robustness_seconds(False)
+            res["compare_wall"], res["compare_eval"] = _best_of(2, common + [f"{tmp}/a"])
+            res["compare_per_episode_wall"], res["compare_per_episode_eval"] = _best_of(
+                2, common + [f"{tmp}/b", "--per-episode"])
+            res["robustness_batched_s"], _ = robustness_seconds("batched")
+            res["robustness_per_episode_s"], _ = robustness_seconds("per-episode")
             print("\n| `uwmanip compare` (defaults: both tasks, 30 seeds, all policies, figures) | batched | "
                   "--per-episode | ratio |")
             print("|---|---|---|---|")
@@ -201,7 +241,8 @@ def main() -> None:
                   f"{res['compare_per_episode_wall'] / res['compare_wall']:.1f}x |")
             print(f"| evaluation it reports, s | {res['compare_eval']:.1f} | {res['compare_per_episode_eval']:.1f} | "
                   f"{res['compare_per_episode_eval'] / res['compare_eval']:.1f}x |")
-            print(f"| robustness sweep of notebook 03 (former grid: 24 points x 10 seeds x 5 policies), s | "
+            print(f"| robustness sweep of notebook 03 (former grid: 24 points x 10 seeds x "
+                  f"{len(ROBUSTNESS_POLICIES)} policies, imports included), s | "
                   f"{res['robustness_batched_s']:.1f} | {res['robustness_per_episode_s']:.1f} | "
                   f"{res['robustness_per_episode_s'] / res['robustness_batched_s']:.1f}x |")
             if args.memory:

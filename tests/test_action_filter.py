@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 import uwmanip_gym  # noqa: F401  (registers the envs)
-from agents.action_filter import LowPass, LowPassActionVecEnv, LowPassActionWrapper
+from agents.action_filter import LowPass, LowPassActionWrapper
+from agents.vec_wrappers import LowPassActionVecEnv
 from agents.config import load_config
 from agents.vec_env import make_sb3_vec_env
 

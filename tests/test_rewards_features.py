@@ -25,11 +25,11 @@ pytest.importorskip("torch")
 
 import uwmanip_gym  # noqa: E402,F401  (registers the envs)
 from agents.config import _eval_dict, load_config  # noqa: E402
-from agents.features import (ErrorFeatures, FeatureMap, TaskScaledFeaturesWrapper,  # noqa: E402
-                             task_scaled_features)
-from agents.policy import AgentPolicy, InferenceModel  # noqa: E402
+from agents.features import FeatureMap, TaskScaledFeaturesWrapper, task_scaled_features  # noqa: E402
+from agents.policy import ActorModel, AgentPolicy, InferenceModel  # noqa: E402
 from agents.rewards import TrainingReward, TrainingRewardVecEnv, TrainingRewardWrapper  # noqa: E402
 from agents.vec_env import make_sb3_vec_env  # noqa: E402
+from agents.vec_wrappers import ErrorFeatures  # noqa: E402
 from uwmanip_gym import ObsLayout  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
@@ -623,9 +623,10 @@ def test_tiny_ppo_run_with_task_scaled_features_and_training_reward(tmp_path):
 # ==== inference-only loading =========================================================================================
 @pytest.mark.parametrize("algo", ["ppo", "sac", "td3"])
 def test_inference_model_acts_like_the_full_model(tmp_path, algo):
-    """A just-saved agent with task-scaled features: AgentPolicy.load (inference only) and load(trainable=True)
-    give bitwise equal actions on a batch and on single observations; policy.json keeps the FeatureMap; the
-    inference model's save copies model.zip byte for byte; its optimizer refuses to step."""
+    """A just-saved agent with task-scaled features: AgentPolicy.load (inference only: the arrays of actor.npz)
+    and load(trainable=True) give bitwise equal actions on a batch and on single observations, and so does the
+    torch inference model (no actor.npz); policy.json keeps the FeatureMap; the inference models' save copies
+    model.zip byte for byte; the torch inference model's optimizer refuses to step."""
     from stable_baselines3 import PPO, SAC, TD3
 
     features = FeatureMap("task_scaled", e_fine=0.02)
@@ -637,7 +638,7 @@ def test_inference_model_acts_like_the_full_model(tmp_path, algo):
     assert json.loads((tmp_path / "agent" / "policy.json").read_text())["features"] == features.to_json()
     fast = AgentPolicy.load(tmp_path / "agent", design=env)
     full = AgentPolicy.load(tmp_path / "agent", design=env, trainable=True)
-    assert isinstance(fast.model, InferenceModel) and isinstance(full.model, cls)
+    assert isinstance(fast.model, ActorModel) and isinstance(full.model, cls)
     assert fast.features == full.features == features
     obs, _ = env.reset(seed=3)
     batch = [obs]
@@ -646,6 +647,13 @@ def test_inference_model_acts_like_the_full_model(tmp_path, algo):
     batch = np.stack(batch)
     np.testing.assert_array_equal(fast.predict(batch)[0], full.predict(batch)[0])
     np.testing.assert_array_equal(fast.predict(batch[4])[0], full.predict(batch[4])[0])
+    fast.model.save(tmp_path / "copy0.zip")
+    assert filecmp.cmp(tmp_path / "copy0.zip", tmp_path / "agent" / "model.zip", shallow=False)
+    # without actor.npz: the torch inference model, whose arrays the policy takes from the network it loaded
+    (tmp_path / "agent" / "actor.npz").unlink()
+    fast = AgentPolicy.load(tmp_path / "agent", design=env)
+    assert isinstance(fast.model, InferenceModel) and fast.actor is not None
+    np.testing.assert_array_equal(fast.predict(batch)[0], full.predict(batch)[0])
     # the raw SB3 predict of the inference model is that of the full one (float32 path)
     x = features(batch, env.unwrapped.obs_layout)
     np.testing.assert_array_equal(fast.model.predict(x, deterministic=True)[0],
@@ -660,7 +668,8 @@ def test_inference_model_acts_like_the_full_model(tmp_path, algo):
 
 
 def test_shipped_agents_inference_equals_trainable_load():
-    """Every shipped agent acts bitwise the same loaded inference-only and loaded whole."""
+    """Every shipped agent acts bitwise the same loaded inference-only (from its arrays, no torch) and loaded
+    whole (its network's arrays taken from the SB3 model)."""
     from agents.pretrained import PRETRAINED
 
     for env_id, name in PRETRAINED:
@@ -670,7 +679,7 @@ def test_shipped_agents_inference_equals_trainable_load():
         start = np.ones(len(obs), dtype=bool)
         fast = AgentPolicy.load(folder, design=env)
         full = AgentPolicy.load(folder, design=env, trainable=True)
-        assert isinstance(fast.model, InferenceModel)
+        assert isinstance(fast.model, ActorModel) and full.actor is not None
         np.testing.assert_array_equal(fast.predict(obs, episode_start=start)[0],
                                       full.predict(obs, episode_start=start)[0], err_msg=str((env_id, name)))
 

@@ -163,12 +163,12 @@ def test_the_training_evaluation_and_sb3_models_take_the_batched_path():
 def test_an_agent_just_trained_acts_in_float64_as_sb3_predicts(algo):
     """Right after learn() (the training's evaluations build AgentPolicy from the live model), every algorithm's
     float64 copy acts as SB3's own float32 predict."""
-    from agents.policy import ALGORITHMS, AgentPolicy
+    from agents.policy import AgentPolicy, algorithm
     from agents.vec_env import make_sb3_vec_env
 
     venv = make_sb3_vec_env(TRK, 2, seed=0)
     kwargs = {"n_steps": 32, "batch_size": 32} if algo == "ppo" else {"learning_starts": 10, "buffer_size": 500}
-    model = ALGORITHMS[algo]("MlpPolicy", venv, seed=0, device="cpu", **kwargs)
+    model = algorithm(algo)("MlpPolicy", venv, seed=0, device="cpu", **kwargs)
     model.learn(64)
     obs = np.stack([gym.make(TRK).reset(seed=s)[0] for s in range(4)])
     ours, _ = AgentPolicy(model).predict(obs)

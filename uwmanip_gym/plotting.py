@@ -8,8 +8,11 @@ import numpy as np
 
 from uwmanip_gym.evaluation import Evaluation
 
-__all__ = ["plot_joint_errors", "plot_tip_paths", "plot_torques"]
+__all__ = ["DPI", "TRACE_KEYS_READ", "plot_joint_errors", "plot_tip_paths", "plot_torques", "to_png"]
 
+DPI = 120                                # of the saved figures
+TRACE_KEYS_READ = {"plot_joint_errors": ("t", "q", "q_ref"), "plot_tip_paths": ("ee_pos", "ee_ref"),
+                   "plot_torques": ("t", "tau")}            # what each figure reads of a trace
 COLORS = {"PID": "tab:orange", "SMC": "tab:green", "TSMC+DOB": "tab:blue"}
 
 
@@ -38,10 +41,22 @@ def _finish(plt, fig, path, title: str):
 
         try:
             with atomic_open(path, "wb") as f:     # a failed or interrupted save leaves the old figure
-                fig.savefig(f, dpi=120, format=Path(path).suffix[1:] or None)
+                fig.savefig(f, dpi=DPI, format=Path(path).suffix[1:] or None)
         finally:
             plt.close(fig)
     return fig
+
+
+def to_png(fig) -> bytes:
+    """The figure as PNG bytes, as a path ending in .png would hold it; closes the figure."""
+    import io
+
+    buf = io.BytesIO()
+    try:
+        fig.savefig(buf, dpi=DPI, format="png")
+    finally:
+        _pyplot().close(fig)
+    return buf.getvalue()
 
 
 def _joint_panels(plt, ylabel: str):
