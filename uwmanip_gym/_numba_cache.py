@@ -1,4 +1,5 @@
-"""numba's cache folder: a writable one when the installed package's is not, so that import never fails."""
+"""numba's cache folder: a writable one when the installed package's is not, so that import never fails; and a
+notice when a cold cache makes the first run compile."""
 
 from __future__ import annotations
 
@@ -92,3 +93,38 @@ def ensure_numba_cache() -> None:
         warnings.warn("uwmanip_gym: no writable folder for numba's cache (package, user cache, temporary folder); "
                       "kernels run uncached and compile in every process (set NUMBA_CACHE_DIR to a writable "
                       "folder)", RuntimeWarning, stacklevel=3)
+
+
+_ANNOUNCED = False
+
+
+def announce_first_compile() -> bool:
+    """Say once, on stderr (the ``uwmanip_gym`` logger, level WARNING), when numba starts compiling this
+    package's kernels: the first run after installing or changing the package otherwise stalls for 15-20 s
+    without a word. numba's ``numba:compile`` event fires only when a function is not in its cache, so a run
+    that loads every kernel from disk says nothing. Returns False if numba's event API is not there (then
+    nothing is installed)."""
+    try:
+        from numba.core import event
+    except ImportError:
+        return False
+
+    class _FirstCompile(event.Listener):
+        def on_start(self, ev) -> None:
+            global _ANNOUNCED
+            dispatcher = (ev.data or {}).get("dispatcher")
+            module = getattr(getattr(dispatcher, "py_func", None), "__module__", "") or ""
+            if _ANNOUNCED or module.split(".")[0] != _PACKAGE:
+                return
+            _ANNOUNCED = True
+            import logging
+
+            logging.getLogger(_PACKAGE).warning(
+                "uwmanip_gym: compiling the simulator's kernels with numba, 15-20 s on two cores (the first run "
+                "after installing or changing the package; later runs load them from disk)")
+
+        def on_end(self, ev) -> None:
+            pass
+
+    event.register("numba:compile", _FirstCompile())
+    return True
