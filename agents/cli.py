@@ -7,7 +7,6 @@ It composes the layers without breaking them: the env and the evaluation (uwmani
 from __future__ import annotations
 
 import argparse
-import csv
 import os
 import sys
 import time
@@ -15,20 +14,7 @@ from pathlib import Path
 
 from uwmanip_gym import ENV_IDS, PROFILES
 
-TASK_IDS = {"position": "UWManip-Position-v0", "track": "UWManip-Track-v0"}
-PAIRED_METRICS = ("joint_rmse", "task_rmse", "settling_time", "overshoot", "steady_state_error",
-                  "torque_fluctuation")
-
-
-def _write_csv(path: Path, rows: list[dict]) -> None:
-    """Atomically; no rows gives an empty file (not a stale one from an earlier run)."""
-    from uwmanip_gym.atomic import atomic_open
-
-    with atomic_open(path, "w", newline="") as f:
-        if rows:
-            w = csv.DictWriter(f, fieldnames=list(rows[0]))
-            w.writeheader()
-            w.writerows(rows)
+from agents.compare import DEFAULT_CONTROLLERS, FIGURE_SEEDS, PAIRED_METRICS, TASK_IDS  # noqa: F401  (API)
 
 
 def _compare_errors(args: argparse.Namespace) -> str | None:
@@ -50,98 +36,50 @@ def _compare_errors(args: argparse.Namespace) -> str | None:
     return None
 
 
-def _agent_factory(env_id: str, algo: str):
-    from agents.pretrained import load_pretrained
-
-    return lambda env: load_pretrained(env_id, algo, env=env)
-
-
-DEFAULT_CONTROLLERS = ("PID", "SMC", "TSMC+DOB", "CTC", "CTC+DOB")   # NMPC, NMPC+DOB, TSMC+DOB+eq: opt-in
-FIGURE_SEEDS = 30           # the figures draw the first this many seeds (so memory does not grow with --seeds)
-
-
-def _policies_per_env(env_ids: list[str], names: list[str] | None, with_agents: bool) -> dict[str, dict]:
-    """name -> policy factory, per env id: controllers everywhere, each shipped agent on its own env only.
-
-    ``names`` None means DEFAULT_CONTROLLERS plus (unless not with_agents) every shipped agent;
-    otherwise exactly the named controllers and agents (agents by display name, e.g. "PPO").
-
-    Raises:
-        agents.pretrained.MissingAgentError: a selected shipped agent's files are missing (checked here, before
-            any episode runs, so that an incomplete installation never silently drops an agent)."""
-    from agents.pretrained import PRETRAINED, display_name
-    from baselines import ALL_CONTROLLERS as CONTROLLERS
-
-    out = {}
-    for env_id in env_ids:
-        wanted = DEFAULT_CONTROLLERS if names is None else names
-        pol = {name: CONTROLLERS[name].from_env for name in wanted if name in CONTROLLERS}
-        for (agent_env, algo) in PRETRAINED:
-            shown = display_name(algo)
-            if agent_env == env_id and ((names is None and with_agents) or (names is not None and shown in names)):
-                PRETRAINED[(agent_env, algo)]          # raises MissingAgentError if the files are missing
-                pol[shown] = _agent_factory(env_id, algo)
-        out[env_id] = pol
-    return out
-
-
 def compare(args: argparse.Namespace) -> int:
+    """``uwmanip compare``: agents.compare's run and files, with the argument checks, the figures and the
+    printout."""
     error = _compare_errors(args)
     if error:
         print(f"uwmanip compare: {error}", file=sys.stderr)
         return 2
-    from baselines import ALL_CONTROLLERS as CONTROLLERS
-    from baselines import MPC_CONTROLLERS
-    from uwmanip_gym.evaluation import Evaluation, evaluate
-
+    from agents.compare import comparison_policies, run_comparison, write_comparison
     from agents.figures import FigureError, FigureWorkers, figure_episodes
-    from agents.pretrained import PRETRAINED, display_name
-
-    env_ids = [TASK_IDS[t] for t in args.tasks]
-    known = list(CONTROLLERS) + sorted({display_name(algo) for _, algo in PRETRAINED})
-    if set(args.policies or ()) & set(MPC_CONTROLLERS):
-        from baselines.nmpc import import_casadi
-
-        try:
-            import_casadi()
-        except ImportError as err:
-            print(f"uwmanip compare: {err}", file=sys.stderr)
-            return 2
-    unknown = set(args.policies or ()) - set(known)
-    if unknown:
-        print(f"uwmanip compare: unknown policies {sorted(unknown)}; known: {known}", file=sys.stderr)
-        return 2
     from agents.pretrained import MissingAgentError
 
-    try:
-        per_env = _policies_per_env(env_ids, args.policies, not args.no_agents)
-    except MissingAgentError as err:               # an incomplete installation: one clear line, no traceback
+    env_ids = [TASK_IDS[t] for t in args.tasks]
+    try:                                           # every check before anything runs, forks or is created
+        comparison_policies(env_ids, args.policies, not args.no_agents)
+    except (ValueError, ImportError, MissingAgentError) as err:   # MissingAgentError: an incomplete installation
         print(f"uwmanip compare: {err}", file=sys.stderr)
         return 2
-    idle = [env_id for env_id in env_ids if not per_env[env_id]]
-    if idle:                                       # e.g. an agent asked for on a task it was not trained for
-        print(f"uwmanip compare: none of the policies {args.policies} runs on {idle} (a shipped agent runs only "
-              f"on its own task: {sorted(PRETRAINED)})", file=sys.stderr)
-        return 2
     seeds = list(range(args.seed_start, args.seed_start + args.seeds))
+
     # the figures of each task are drawn in worker processes while the next task runs (agents/figures.py)
     with FigureWorkers(0 if args.no_figures else None) as figures:
-        t0 = time.perf_counter()
-        episodes = []
-        for env_id in env_ids:
-            episodes += evaluate(per_env[env_id], env_id, seeds, env_kwargs={"disturbance": args.disturbance},
-                                 progress=not args.no_progress, keep_traces=seeds[:FIGURE_SEEDS],
-                                 batched=False if args.per_episode else None).episodes
+        def start_figures(episodes: list, env_id: str) -> None:
             if not args.no_figures:
                 for figure in _figures(env_id, seeds[0]):
                     figures.submit(figure_episodes(episodes, env_id, figure[1], figure[2].get("seed")), env_id,
                                    figure)
+
+        t0 = time.perf_counter()
+        ev = run_comparison(args.tasks, args.policies, seeds, args.disturbance, not args.no_agents,
+                            per_episode=args.per_episode, progress=not args.no_progress, on_task=start_figures)
         wall = time.perf_counter() - t0
         try:
-            _report(args, Evaluation(episodes), env_ids, per_env, seeds, wall, figures)
-        except FigureError as err:
+            pngs = figures.results()
+        except FigureError as err:                 # nothing written: a failed run leaves no folder behind
             print(f"uwmanip compare: {err}", file=sys.stderr)
             return 1
+    out = Path(args.out)
+    claims = write_comparison(ev, out, args.disturbance, wall, pngs)
+    print(ev.table())
+    print()
+    for c in claims:
+        print(f"[{c['verdict']:>13}] {c['claim']}  ({c['evidence']})")
+    print(f"\n{len(ev.episodes)} episodes in {wall:.1f} s; results in {out}/ (report.md, summary.csv, "
+          f"episodes.csv, paired.csv, results.json{', figures' if not args.no_figures else ''})")
     return 0
 
 
@@ -153,42 +91,6 @@ def _figures(env_id: str, seed: int) -> list[tuple[str, str, dict]]:
     if stem == "track":
         figures.append(("fig_track_tip_path.png", "plot_tip_paths", {"seed": seed}))
     return figures
-
-
-def _report(args: argparse.Namespace, ev, env_ids: list[str], per_env: dict[str, dict], seeds: list[int],
-            wall: float, figures) -> None:
-    """compare's tables, files and printout once every episode ran; the figures come from ``figures``."""
-    from baselines.claims import paper_claims
-    from uwmanip_gym.atomic import atomic_open, atomic_write_text
-
-    out = Path(args.out)
-    policies = list(dict.fromkeys(name for pol in per_env.values() for name in pol))
-    table = ev.table()
-    paired = [ev.paired(m, "TSMC+DOB", other, env_id) for env_id in env_ids for m in PAIRED_METRICS
-              for other in per_env[env_id] if other != "TSMC+DOB" and "TSMC+DOB" in per_env[env_id]]
-    claims = paper_claims(ev)
-    pngs = figures.results() if not args.no_figures else {}
-    out.mkdir(parents=True, exist_ok=True)         # only now: a refused or failed run leaves no empty folder
-    ev.to_csv(out / "episodes.csv")
-    _write_csv(out / "summary.csv", ev.summary())
-    _write_csv(out / "paired.csv", paired)
-    settings = {"disturbance": args.disturbance, "seeds": seeds, "tasks": env_ids, "policies": policies,
-                "wall_time_s": wall}
-    ev.to_json(out / "results.json", settings=settings, paired=paired, claims=claims)
-    lines = [f"# uwmanip compare: disturbance {args.disturbance!r}, seeds {seeds[0]}..{seeds[-1]} "
-             f"({len(seeds)} episodes per policy and task)", "", "Mean ± 95% confidence interval over the seeds.",
-             "", table, "", "## The paper's claims", "", "| claim | verdict | evidence |", "|---|---|---|"]
-    lines += [f"| {c['claim']} | {c['verdict']} | {c['evidence']} |" for c in claims]
-    atomic_write_text(out / "report.md", "\n".join(lines) + "\n")
-    for name, png in pngs.items():
-        with atomic_open(out / name, "wb") as f:
-            f.write(png)
-    print(table)
-    print()
-    for c in claims:
-        print(f"[{c['verdict']:>13}] {c['claim']}  ({c['evidence']})")
-    print(f"\n{len(ev.episodes)} episodes in {wall:.1f} s; results in {out}/ (report.md, summary.csv, "
-          f"episodes.csv, paired.csv, results.json{', figures' if not args.no_figures else ''})")
 
 
 def train_command(args: argparse.Namespace) -> int:
