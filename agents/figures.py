@@ -21,6 +21,7 @@ import multiprocessing
 import os
 import queue
 import sys
+import time
 import traceback
 from collections.abc import Sequence
 
@@ -28,6 +29,7 @@ from uwmanip_gym.evaluation import EpisodeResult, Evaluation
 
 __all__ = ["Figure", "FigureError", "FigureWorkers", "draw", "figure_episodes"]
 
+STALL_S = 120.0                          # no answer from the workers for this long: draw the rest here
 Figure = tuple[str, str, dict]           # (file name, uwmanip_gym.plotting function, its keyword arguments)
 
 
@@ -79,7 +81,6 @@ def _serve(jobs, results) -> None:
         import uwmanip_gym.plotting  # noqa: F401
         while (item := jobs.get()) is not None:
             key, job = item
-            results.put((key, "taken", os.getpid()))
             try:
                 results.put((key, "ok", draw(*job)))
             except Exception:                     # report and go on: the command decides
@@ -99,7 +100,7 @@ class FigureWorkers:
     """Draws figures in forked worker processes (or, where that is unavailable, in this process when the
     results are asked for). ``submit`` returns at once (a background thread sends the data); ``results``
     waits for every figure and returns the PNG bytes by file name, raising :class:`FigureError` with the
-    traceback if one failed. Figures a worker did not answer because it died are drawn in this process.
+    traceback if one failed. If a worker dies, the figures not yet answered are drawn in this process.
 
     Args:
         workers: how many processes (default: 2 on a machine with two or more cores, else 1); 0 draws
@@ -111,7 +112,6 @@ class FigureWorkers:
     def __init__(self, workers: int | None = None):
         self._procs: list = []
         self._sent: dict[int, tuple] = {}         # id -> job sent to the workers, not yet answered
-        self._taken: dict[int, int] = {}          # id -> pid of the worker drawing it
         self._local: list[tuple] = []
         self._ids = itertools.count()
         n = _default_workers() if workers is None else int(workers)
@@ -142,20 +142,21 @@ class FigureWorkers:
             self._local.append(job)
 
     def _answers(self) -> list[tuple[str, object]]:
-        """The workers' answers; the jobs of a worker that died (killed, out of memory) move to the local
-        list: the one it was drawing, and all that are left once no worker lives."""
+        """The workers' answers. If a worker died (killed, out of memory), the pool is given up: the job it held
+        is lost and a queue a process died in may be broken, so every unanswered job moves to the local list;
+        so it does if no answer came for STALL_S seconds (a figure takes about a second)."""
         answers = []
+        last = time.monotonic()
         while self._sent:
             try:
                 key, status, payload = self._results.get(timeout=0.5)
             except queue.Empty:
-                dead = {p.pid for p in self._procs if not p.is_alive()}
-                orphans = [k for k in self._sent if self._taken.get(k) in dead or len(dead) == len(self._procs)]
-                self._local += [self._sent.pop(k) for k in orphans]
+                if not all(p.is_alive() for p in self._procs) or time.monotonic() - last > STALL_S:
+                    self._local += list(self._sent.values())
+                    self._sent.clear()
                 continue
-            if status == "taken":
-                self._taken[key] = payload
-            elif self._sent.pop(key, None) is not None:
+            last = time.monotonic()
+            if self._sent.pop(key, None) is not None:
                 answers.append((status, payload))
         return answers
 
@@ -183,10 +184,11 @@ class FigureWorkers:
         for proc in self._procs:
             if proc.is_alive():
                 self._jobs.put(None)
+        deadline = time.monotonic() + 5.0
         for proc in self._procs:
-            proc.join(timeout=10)
-            if proc.is_alive():
-                proc.terminate()
+            proc.join(timeout=max(0.0, deadline - time.monotonic()))
+            if proc.is_alive():                   # stuck (on a queue a killed worker left locked, or stopped)
+                proc.kill()
                 proc.join()
         self._jobs.close()
         self._jobs.cancel_join_thread()

@@ -112,3 +112,23 @@ def test_no_figure_is_lost_when_the_workers_die(episodes, when):
         t = time.perf_counter()
         assert pool.results() == expected
         assert time.perf_counter() - t < 60
+
+
+@pytest.mark.skipif(not hasattr(signal, "SIGSTOP"), reason="needs SIGSTOP")
+def test_stalled_workers_are_given_up(episodes, monkeypatch):
+    """Workers that live but never answer (stopped here): after STALL_S the figures are drawn in this process,
+    and leaving the pool does not hang on them."""
+    import agents.figures as figures_module
+
+    monkeypatch.setattr(figures_module, "STALL_S", 1.0)
+    figure = FIGURES[POS][1]
+    expected = draw(figure_episodes(episodes, POS, figure[1], 1), POS, figure)
+    t = time.perf_counter()
+    with FigureWorkers(2) as pool:
+        if not pool.forked:
+            pytest.skip("no fork on this platform")
+        for proc in pool._procs:
+            os.kill(proc.pid, signal.SIGSTOP)
+        pool.submit(figure_episodes(episodes, POS, figure[1], 1), POS, figure)
+        assert pool.results() == expected
+    assert time.perf_counter() - t < 60
