@@ -141,9 +141,10 @@ def _write_csv(path: Path, rows: list[dict]) -> None:
             w.writerows(rows)
 
 
-def write_comparison(ev, out: str | Path, disturbance: str | Any = "paper", wall_time_s: float | None = None,
+def write_comparison(ev, out: str | Path, disturbance: str | Any, wall_time_s: float | None = None,
                      figures: Mapping[str, bytes] | None = None) -> list[dict]:
     """Write the comparison's files into ``out`` (created if needed) and return the paper's claims checked.
+    ``disturbance`` is what the episodes ran under (the report and results.json state it).
 
     Files: report.md (the table and the claims), summary.csv, episodes.csv, paired.csv (against TSMC+DOB),
     results.json (all of it with the settings), and ``figures`` (file name -> PNG bytes), each written
