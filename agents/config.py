@@ -42,6 +42,8 @@ class TrainConfig:
             ``agents.features.TaskScaledFeaturesWrapper`` (kwargs: the scales of agents.features.FeatureMap),
             ``agents.rewards.TrainingRewardWrapper`` (kwargs: agents.rewards.TrainingReward's) and
             ``agents.action_filter.LowPassActionWrapper`` (kwarg alpha).
+        frame_stack: the network sees the last this many inputs (SB3's VecFrameStack after VecNormalize, as
+            rl-zoo3 stacks; agents/frame_stack.py); None or 1 for the current one only.
     """
 
     n_timesteps: int
@@ -50,6 +52,7 @@ class TrainConfig:
     normalize: bool | str = False
     policy_kwargs: str | None = None
     env_wrapper: Any = None
+    frame_stack: int | None = None
 
     def algo_kwargs(self) -> dict[str, Any]:
         """The fields that are arguments of the SB3 algorithm's constructor."""
@@ -120,6 +123,12 @@ class TrainConfig:
         if unknown:
             raise ValueError(f"{LOWPASS_WRAPPER}: unknown arguments {unknown}; known: ['alpha']")
         return check_alpha(kwargs.get("alpha", 0.3))
+
+    def stacked_frames(self) -> int:
+        """How many inputs the network sees side by side (1: the current one)."""
+        from agents.frame_stack import check_frames
+
+        return 1 if self.frame_stack is None else check_frames(self.frame_stack)
 
     def training_reward(self):
         """The agents.rewards.TrainingReward the agent trains on, or None for the env's reward."""
@@ -275,6 +284,10 @@ def load_config(algo: str, env_id: str, path: str | Path | None = None) -> Train
         config.action_filter()
     except (TypeError, ValueError) as exc:
         raise ValueError(f"{path} [{env_id}]: env_wrapper: {exc}") from None
+    try:
+        config.stacked_frames()
+    except ValueError as exc:
+        raise ValueError(f"{path} [{env_id}]: {exc}") from None
     return config
 
 

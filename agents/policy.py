@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from agents.action_filter import LowPass
+from agents.frame_stack import FrameStack, check_frames
 from agents.actor import ACTOR_FILE, MLPActor, file_sha256
 from agents.features import FeatureMap
 from agents.residual import combine, make_controller
@@ -187,13 +188,14 @@ def _actor_next_to(model_file: Path) -> MLPActor | None:
     return actor
 
 
-def _trained_layout(model, features: FeatureMap | None, filtered: bool = False) -> ObsLayout | None:
-    """The observation layout whose size matches the model's input (less what the feature map and the low-pass
-    action add), if any."""
+def _trained_layout(model, features: FeatureMap | None, filtered: bool = False, frames: int = 1
+                    ) -> ObsLayout | None:
+    """The observation layout whose size matches the model's input (one of its ``frames`` stacked inputs, less
+    what the feature map and the low-pass action add), if any."""
     space = getattr(model, "observation_space", None)
-    if space is None or space.shape is None or len(space.shape) != 1:
+    if space is None or space.shape is None or len(space.shape) != 1 or space.shape[0] % frames:
         return None
-    size = space.shape[0] - (features.extra() if features is not None else 0) - (3 if filtered else 0)
+    size = space.shape[0] // frames - (features.extra() if features is not None else 0) - (3 if filtered else 0)
     return next((layout for layout in (ObsLayout(False), ObsLayout(True)) if layout.size == size), None)
 
 
@@ -215,6 +217,7 @@ class AgentPolicy:
         features: the :class:`agents.features.FeatureMap` the agent sees (True: the error features), or
             None/False for the raw observation.
         action_filter: the low-pass action's alpha (agents/action_filter.py; its state is kept per row), or None.
+        frame_stack: the network sees its last this many inputs side by side (agents/frame_stack.py; per row).
 
     The deterministic action comes from the network's weights as arrays (:class:`agents.actor.MLPActor`: no
     torch, each row's action independent of its batch) whenever the network is a plain MLP; other networks, and
@@ -228,7 +231,8 @@ class AgentPolicy:
 
     def __init__(self, model, obs_rms: tuple[np.ndarray, np.ndarray] | None = None, clip_obs: float = 10.0,
                  epsilon: float = 1e-8, residual: tuple[str, float] | None = None, design=None,
-                 features: FeatureMap | bool | None = False, action_filter: float | None = None):
+                 features: FeatureMap | bool | None = False, action_filter: float | None = None,
+                 frame_stack: int = 1):
         self.model = model
         if isinstance(model, ActorModel):
             self.actor: MLPActor | None = model.actor
@@ -237,11 +241,12 @@ class AgentPolicy:
         if action_filter is not None and residual is not None:
             raise ValueError("the low-pass action filters a plain agent's action, not a residual agent's")
         self.low_pass = LowPass(action_filter) if action_filter is not None else None
+        self.frames = FrameStack(frame_stack) if check_frames(frame_stack) > 1 else None
         self.features = FeatureMap.from_json(features) if not isinstance(features, FeatureMap) else features
         self.layout = getattr(getattr(design, "unwrapped", design), "obs_layout", None)
         if self.features is not None and self.layout is None:
             raise ValueError("the agent's features need the env's observation layout (design=env)")
-        self.expected_layout = _trained_layout(model, self.features, self.low_pass is not None)
+        self.expected_layout = _trained_layout(model, self.features, self.low_pass is not None, frame_stack)
         if self.layout is not None and self.expected_layout is not None and self.layout != self.expected_layout:
             raise ValueError(f"this agent was trained on {_describe(self.expected_layout)}, but the env gives "
                              f"{_describe(self.layout)}: make the env with "
@@ -288,11 +293,20 @@ class AgentPolicy:
         mean, var = self.obs_rms
         return np.clip((obs - mean) / np.sqrt(var + self.epsilon), -self.clip_obs, self.clip_obs).astype(np.float32)
 
+    def _stacked(self, x: np.ndarray, episode_start) -> np.ndarray:
+        """The network's input: x, or with ``frame_stack`` the last inputs of each row side by side."""
+        if self.frames is None:
+            return x
+        stacked = self.frames.push(np.asarray(x, dtype=np.float32), episode_start)
+        return stacked[0] if np.ndim(x) == 1 else stacked
+
     def reset(self) -> None:
         if self.controller is not None:
             self.controller.reset()
         if self.low_pass is not None:
             self.low_pass.reset()
+        if self.frames is not None:
+            self.frames.reset()
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         obs = np.asarray(observation, dtype=np.float32)
@@ -308,12 +322,12 @@ class AgentPolicy:
         if self.low_pass is not None:
             rows = np.atleast_2d(x)
             previous = self.low_pass.start(rows.shape[0], episode_start)
-            u = self._act(self.normalize(np.concatenate([rows, previous.astype(np.float32)], axis=-1)),
-                          deterministic)
+            u = self._act(self._stacked(self.normalize(np.concatenate([rows, previous.astype(np.float32)], axis=-1)),
+                                        episode_start), deterministic)
             action = self.low_pass.apply(u)
             action = action[0] if np.ndim(x) == 1 else action
         else:
-            action = self._act(self.normalize(x), deterministic)
+            action = self._act(self._stacked(self.normalize(x), episode_start), deterministic)
         if self.controller is not None:
             a_ctrl, _ = self.controller.predict(obs, episode_start=episode_start)
             action = combine(a_ctrl, action, self.residual[1])
@@ -331,6 +345,7 @@ class AgentPolicy:
                 "features": self.features.to_json() if self.features is not None else False,
                 "clip_obs": self.clip_obs, "epsilon": self.epsilon,
                 "action_filter": self.low_pass.alpha if self.low_pass is not None else None,
+                "frame_stack": self.frames.k if self.frames is not None else 1,
                 "normalized_obs": self.obs_rms is not None, **(extra or {})}
         if self.obs_rms is not None:
             np.savez(folder / "obs_rms.npz", mean=self.obs_rms[0], var=self.obs_rms[1])
@@ -358,6 +373,6 @@ class AgentPolicy:
                 obs_rms = (z["mean"], z["var"])
         residual = tuple(meta["residual"]) if meta["residual"] else None
         policy = cls(model, obs_rms, meta["clip_obs"], meta["epsilon"], residual, design,
-                     meta.get("features", False), meta.get("action_filter"))
+                     meta.get("features", False), meta.get("action_filter"), meta.get("frame_stack", 1))
         policy.meta = meta
         return policy

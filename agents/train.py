@@ -57,7 +57,7 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.noise import NormalActionNoise
 from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
-from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+from stable_baselines3.common.vec_env import VecFrameStack, VecMonitor, VecNormalize
 
 from agents.config import HYPERPARAMS_DIR, TrainConfig, load_config, to_yaml
 from agents.export import EXPORT_FILES, check_export, export_policy
@@ -402,12 +402,14 @@ class _EvalOnSeeds(BaseCallback):
     def __init__(self, env_id: str, env_kwargs: dict, seeds, every: int, folder: Path, algo: str,
                  residual: tuple[str, float] | None, design, features, stop: _StopOnSigint,
                  history: list[dict[str, float]] | None = None, best: float = -math.inf, start: int = 0,
-                 on_evaluation=None, reward=None, wall_before: float = 0.0, action_filter: float | None = None):
+                 on_evaluation=None, reward=None, wall_before: float = 0.0, action_filter: float | None = None,
+                 frame_stack: int = 1):
         super().__init__()
         self.on_evaluation = on_evaluation
         self.env_id, self.env_kwargs, self.seeds, self.every = env_id, env_kwargs, list(seeds), every
         self.folder, self.algo, self.residual, self.design = folder, algo, residual, design
         self.features, self.stop, self.reward, self.action_filter = features, stop, reward, action_filter
+        self.frame_stack = frame_stack
         self.history: list[dict[str, float]] = list(history or [])
         self.best = best
         self._next = (start // every + 1) * every
@@ -426,7 +428,7 @@ class _EvalOnSeeds(BaseCallback):
         clip = norm.clip_obs if norm is not None else 10.0
         eps = norm.epsilon if norm is not None else 1e-8
         return AgentPolicy(self.model, rms, clip, eps, self.residual, self.design, self.features,
-                           self.action_filter)
+                           self.action_filter, self.frame_stack)
 
     def evaluate_now(self) -> dict[str, float]:
         """Save the current policy, evaluate the saved copy (exactly what best/ would hold), keep it if best."""
@@ -502,6 +504,8 @@ def _build_env(plan: RunPlan):
             raise ValueError(f"{plan.resume}: {CHECKPOINT}/ lacks vecnormalize.pkl, which the config needs")
     elif cfg.normalize_kwargs() is not None:
         venv = VecNormalize(venv, gamma=getattr(cfg, "gamma", 0.99), **cfg.normalize_kwargs())
+    if cfg.stacked_frames() > 1:                    # after VecNormalize, as rl-zoo3 stacks (agents/frame_stack.py)
+        venv = VecFrameStack(venv, cfg.stacked_frames())
     return venv, design
 
 
@@ -612,7 +616,7 @@ def _learn(plan: RunPlan, model, venv, design, segment: int, command: str, callb
     evaluator = _EvalOnSeeds(plan.env_id, plan.env_kwargs, plan.eval_seeds, plan.eval_every, run, algo,
                              plan.residual, design, cfg.feature_map(), stop, meta["eval_history"], best, start,
                              on_evaluation, cfg.training_reward(), meta.get("wall_time_s", 0.0),
-                             cfg.action_filter())
+                             cfg.action_filter(), cfg.stacked_frames())
     evaluator.model = model                                  # learn() sets it too; the final evaluation needs it
     extra = [] if callback is None else (list(callback) if isinstance(callback, (list, tuple)) else [callback])
     interrupted = False

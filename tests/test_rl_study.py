@@ -86,3 +86,9 @@ def test_the_study_of_a_sweep(tiny_sweep, tmp_path):
     ranked = sorted((t for t in trials if t["config"]["kind"] == "agent"),
                     key=lambda t: np.mean([e["joint_rmse"] for e in t["episodes"]]))
     assert study.median_seed(trials, "ppo") is ranked[0]      # of two seeds the lower median; of three, the middle
+    # pooled sweeps: the controllers come from the first one only (a later sweep may evaluate one again)
+    again = tmp_path / "again"
+    assert study.main(["--track", str(tiny_sweep), str(tiny_sweep), "--position", str(tmp_path / "none"),
+                       "--speed", str(tmp_path / "none"), "--out", str(again), "--resamples", "50"]) == 0
+    pooled = _rows(again / "per_seed.csv")
+    assert sum(r["policy"] == "PID" for r in pooled) == 3 and sum(r["policy"] == "ppo" for r in pooled) == 12
