@@ -92,8 +92,18 @@ def _serve(jobs, results) -> None:
         results.join_thread()                     # what was put reaches the command before the process ends
 
 
+def _available_cpus() -> int:
+    """The CPUs this process may run on (its affinity, e.g. under taskset or a container's cpuset)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
 def _default_workers() -> int:
-    return 2 if (os.cpu_count() or 1) >= 2 else 1
+    """Two workers when there is a second CPU for them; none on one CPU (drawing in the command's own process
+    is then as fast, without the copies)."""
+    return 2 if _available_cpus() >= 2 else 0
 
 
 class FigureWorkers:
@@ -103,7 +113,7 @@ class FigureWorkers:
     traceback if one failed. If a worker dies, the figures not yet answered are drawn in this process.
 
     Args:
-        workers: how many processes (default: 2 on a machine with two or more cores, else 1); 0 draws
+        workers: how many processes (default: 2 when this process may use two or more CPUs, else 0); 0 draws
             everything in this process.
 
     Use as a context manager: leaving it stops the workers.

@@ -208,11 +208,14 @@ print(rc, "torch" in sys.modules, "stable_baselines3" in sys.modules, "matplotli
 
 def test_compare_imports_neither_torch_nor_matplotlib(tmp_path):
     """`uwmanip compare` with every shipped agent and the figures: the command's process never imports torch or
-    SB3 (the agents act from their arrays) nor matplotlib (the figures are drawn by the workers)."""
+    SB3 (the agents act from their arrays) nor, where the figure workers fork (Linux, two CPUs), matplotlib."""
+    from agents.figures import _default_workers
+
     out = subprocess.run([sys.executable, "-c", _NO_TORCH, str(tmp_path / "c")], capture_output=True, text=True,
                          cwd=REPO, timeout=600, env={**os.environ, "PYTHONWARNINGS": "error::RuntimeWarning"})
     assert out.returncode == 0, out.stderr[-3000:]
-    assert out.stdout.strip().splitlines()[-1] == "0 False False False"
+    forks = sys.platform.startswith("linux") and _default_workers() > 0
+    assert out.stdout.strip().splitlines()[-1] == f"0 False False {not forks}"
     assert len(list((tmp_path / "c").glob("fig_*.png"))) == 5
     policies = json.loads((tmp_path / "c" / "results.json").read_text())["settings"]["policies"]
     assert {"PPO", "PPO-smooth", "PPO+res(TSMC+DOB)"} <= set(policies)
