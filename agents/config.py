@@ -23,7 +23,10 @@ FEATURES_WRAPPER = "agents.features.ErrorFeaturesWrapper"
 TASK_FEATURES_WRAPPER = "agents.features.TaskScaledFeaturesWrapper"
 REWARD_WRAPPER = "agents.rewards.TrainingRewardWrapper"
 LOWPASS_WRAPPER = "agents.action_filter.LowPassActionWrapper"
-KNOWN_WRAPPERS = (RESIDUAL_WRAPPER, FEATURES_WRAPPER, TASK_FEATURES_WRAPPER, REWARD_WRAPPER, LOWPASS_WRAPPER)
+OBSERVER_WRAPPER = "agents.observer_input.TaskScaledObserverWrapper"
+KNOWN_WRAPPERS = (RESIDUAL_WRAPPER, FEATURES_WRAPPER, TASK_FEATURES_WRAPPER, REWARD_WRAPPER, LOWPASS_WRAPPER,
+                  OBSERVER_WRAPPER)
+OBSERVER_KWARGS = ("alpha", "scale")
 
 
 @dataclass(frozen=True)
@@ -41,7 +44,9 @@ class TrainConfig:
             ``agents.features.ErrorFeaturesWrapper`` (no kwargs) or
             ``agents.features.TaskScaledFeaturesWrapper`` (kwargs: the scales of agents.features.FeatureMap),
             ``agents.rewards.TrainingRewardWrapper`` (kwargs: agents.rewards.TrainingReward's) and
-            ``agents.action_filter.LowPassActionWrapper`` (kwarg alpha).
+            ``agents.action_filter.LowPassActionWrapper`` (kwarg alpha) and
+            ``agents.observer_input.TaskScaledObserverWrapper`` (the task-scaled features and the disturbance
+            observer's estimate; kwargs alpha, scale and the FeatureMap's scales).
         frame_stack: the network sees the last this many inputs (SB3's VecFrameStack after VecNormalize, as
             rl-zoo3 stacks; agents/frame_stack.py); None or 1 for the current one only.
     """
@@ -89,9 +94,12 @@ class TrainConfig:
         if LOWPASS_WRAPPER in out and RESIDUAL_WRAPPER in out:
             raise ValueError(f"env_wrapper: {LOWPASS_WRAPPER} filters a plain agent's action; it does not go with "
                              f"{RESIDUAL_WRAPPER}")
-        if FEATURES_WRAPPER in out and TASK_FEATURES_WRAPPER in out:
-            raise ValueError(f"env_wrapper: {FEATURES_WRAPPER} and {TASK_FEATURES_WRAPPER} are two feature maps; "
-                             "give one")
+        maps = [w for w in (FEATURES_WRAPPER, TASK_FEATURES_WRAPPER, OBSERVER_WRAPPER) if w in out]
+        if len(maps) > 1:
+            raise ValueError(f"env_wrapper: {' and '.join(maps)} are feature maps; give one")
+        if OBSERVER_WRAPPER in out and RESIDUAL_WRAPPER in out:
+            raise ValueError(f"env_wrapper: {OBSERVER_WRAPPER} needs the executed action, which a residual agent "
+                             f"does not choose alone; it does not go with {RESIDUAL_WRAPPER}")
         return out
 
     def residual(self) -> dict[str, Any] | None:
@@ -109,7 +117,20 @@ class TrainConfig:
             return FeatureMap()
         if TASK_FEATURES_WRAPPER in wrappers:
             return FeatureMap("task_scaled", **wrappers[TASK_FEATURES_WRAPPER])
+        if OBSERVER_WRAPPER in wrappers:
+            return FeatureMap("task_scaled", **{k: v for k, v in wrappers[OBSERVER_WRAPPER].items()
+                                                if k not in OBSERVER_KWARGS})
         return None
+
+    def observer(self) -> dict[str, float] | None:
+        """The disturbance observer input's arguments {alpha, scale} (agents/observer_input.py), or None."""
+        from agents.observer_input import check_positive
+
+        wrappers = self.wrappers()
+        if OBSERVER_WRAPPER not in wrappers:
+            return None
+        kwargs = wrappers[OBSERVER_WRAPPER]
+        return {k: check_positive(k, kwargs.get(k, default)) for k, default in (("alpha", 2.0), ("scale", 0.05))}
 
     def action_filter(self) -> float | None:
         """The low-pass action's alpha (agents/action_filter.py), or None without the filter."""
@@ -282,6 +303,7 @@ def load_config(algo: str, env_id: str, path: str | Path | None = None) -> Train
         config.feature_map()
         config.training_reward()
         config.action_filter()
+        config.observer()
     except (TypeError, ValueError) as exc:
         raise ValueError(f"{path} [{env_id}]: env_wrapper: {exc}") from None
     try:

@@ -188,14 +188,15 @@ def _actor_next_to(model_file: Path) -> MLPActor | None:
     return actor
 
 
-def _trained_layout(model, features: FeatureMap | None, filtered: bool = False, frames: int = 1
-                    ) -> ObsLayout | None:
+def _trained_layout(model, features: FeatureMap | None, filtered: bool = False, frames: int = 1,
+                    observed: int = 0) -> ObsLayout | None:
     """The observation layout whose size matches the model's input (one of its ``frames`` stacked inputs, less
     what the feature map and the low-pass action add), if any."""
     space = getattr(model, "observation_space", None)
     if space is None or space.shape is None or len(space.shape) != 1 or space.shape[0] % frames:
         return None
-    size = space.shape[0] // frames - (features.extra() if features is not None else 0) - (3 if filtered else 0)
+    size = space.shape[0] // frames - (features.extra() if features is not None else 0) - (3 if filtered else 0) \
+        - observed
     return next((layout for layout in (ObsLayout(False), ObsLayout(True)) if layout.size == size), None)
 
 
@@ -218,6 +219,8 @@ class AgentPolicy:
             None/False for the raw observation.
         action_filter: the low-pass action's alpha (agents/action_filter.py; its state is kept per row), or None.
         frame_stack: the network sees its last this many inputs side by side (agents/frame_stack.py; per row).
+        observer: {alpha, scale} of the disturbance observer's estimate after the features
+            (agents/observer_input.py; its state is kept per row), or None.
 
     The deterministic action comes from the network's weights as arrays (:class:`agents.actor.MLPActor`: no
     torch, each row's action independent of its batch) whenever the network is a plain MLP; other networks, and
@@ -232,7 +235,7 @@ class AgentPolicy:
     def __init__(self, model, obs_rms: tuple[np.ndarray, np.ndarray] | None = None, clip_obs: float = 10.0,
                  epsilon: float = 1e-8, residual: tuple[str, float] | None = None, design=None,
                  features: FeatureMap | bool | None = False, action_filter: float | None = None,
-                 frame_stack: int = 1):
+                 frame_stack: int = 1, observer: dict | None = None):
         self.model = model
         if isinstance(model, ActorModel):
             self.actor: MLPActor | None = model.actor
@@ -242,11 +245,22 @@ class AgentPolicy:
             raise ValueError("the low-pass action filters a plain agent's action, not a residual agent's")
         self.low_pass = LowPass(action_filter) if action_filter is not None else None
         self.frames = FrameStack(frame_stack) if check_frames(frame_stack) > 1 else None
+        if observer is not None and residual is not None:
+            raise ValueError("the observer input needs the executed action, which a residual agent does not choose "
+                             "alone")
         self.features = FeatureMap.from_json(features) if not isinstance(features, FeatureMap) else features
         self.layout = getattr(getattr(design, "unwrapped", design), "obs_layout", None)
         if self.features is not None and self.layout is None:
             raise ValueError("the agent's features need the env's observation layout (design=env)")
-        self.expected_layout = _trained_layout(model, self.features, self.low_pass is not None, frame_stack)
+        self.observer = None
+        if observer is not None:
+            from agents.observer_input import ObserverInput
+
+            if self.layout is None:
+                raise ValueError("the observer input needs the env's design data (design=env)")
+            self.observer = ObserverInput(getattr(design, "unwrapped", design), **observer)
+        self.expected_layout = _trained_layout(model, self.features, self.low_pass is not None, frame_stack,
+                                               3 if self.observer is not None else 0)
         if self.layout is not None and self.expected_layout is not None and self.layout != self.expected_layout:
             raise ValueError(f"this agent was trained on {_describe(self.expected_layout)}, but the env gives "
                              f"{_describe(self.layout)}: make the env with "
@@ -307,6 +321,8 @@ class AgentPolicy:
             self.low_pass.reset()
         if self.frames is not None:
             self.frames.reset()
+        if self.observer is not None:
+            self.observer.reset()
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         obs = np.asarray(observation, dtype=np.float32)
@@ -319,6 +335,10 @@ class AgentPolicy:
         elif not np.all(np.isfinite(obs)):
             raise ValueError(f"observation must be finite; got NaN or inf in {obs.tolist()}")
         x = self.features(obs, self.layout) if self.features is not None else obs
+        if self.observer is not None:               # the training wrapper's order: features, then the estimate
+            d = self.observer.observe(obs, episode_start).astype(np.float32)
+            x = np.concatenate([np.atleast_2d(x), d], axis=-1)
+            x = x[0] if obs.ndim == 1 else x
         if self.low_pass is not None:
             rows = np.atleast_2d(x)
             previous = self.low_pass.start(rows.shape[0], episode_start)
@@ -331,7 +351,10 @@ class AgentPolicy:
         if self.controller is not None:
             a_ctrl, _ = self.controller.predict(obs, episode_start=episode_start)
             action = combine(a_ctrl, action, self.residual[1])
-        return np.asarray(action, dtype=np.float32), state
+        action = np.asarray(action, dtype=np.float32)
+        if self.observer is not None:
+            self.observer.applied(action)
+        return action, state
 
     # ---- persistence ------------------------------------------------------------------------------------------
     def save(self, folder: str | Path, algo: str, extra: dict[str, Any] | None = None) -> None:
@@ -346,6 +369,8 @@ class AgentPolicy:
                 "clip_obs": self.clip_obs, "epsilon": self.epsilon,
                 "action_filter": self.low_pass.alpha if self.low_pass is not None else None,
                 "frame_stack": self.frames.k if self.frames is not None else 1,
+                "observer": {"alpha": self.observer.alpha, "scale": self.observer.scale}
+                if self.observer is not None else None,
                 "normalized_obs": self.obs_rms is not None, **(extra or {})}
         if self.obs_rms is not None:
             np.savez(folder / "obs_rms.npz", mean=self.obs_rms[0], var=self.obs_rms[1])
@@ -373,6 +398,7 @@ class AgentPolicy:
                 obs_rms = (z["mean"], z["var"])
         residual = tuple(meta["residual"]) if meta["residual"] else None
         policy = cls(model, obs_rms, meta["clip_obs"], meta["epsilon"], residual, design,
-                     meta.get("features", False), meta.get("action_filter"), meta.get("frame_stack", 1))
+                     meta.get("features", False), meta.get("action_filter"), meta.get("frame_stack", 1),
+                     meta.get("observer"))
         policy.meta = meta
         return policy

@@ -63,6 +63,7 @@ from agents.config import HYPERPARAMS_DIR, TrainConfig, load_config, to_yaml
 from agents.export import EXPORT_FILES, check_export, export_policy
 from agents.rewards import TrainingRewardVecEnv
 from agents.policy import ALGORITHMS, AgentPolicy, algorithm
+from agents.observer_input import ObserverInput
 from agents.vec_wrappers import ErrorFeatures, LowPassActionVecEnv, ResidualVecEnv
 from agents.runs import (CHECKPOINT, RUN_FILE, make_run_dir, save_checkpoint, save_policy_dir,
                          swap_dir, write_meta)
@@ -403,13 +404,13 @@ class _EvalOnSeeds(BaseCallback):
                  residual: tuple[str, float] | None, design, features, stop: _StopOnSigint,
                  history: list[dict[str, float]] | None = None, best: float = -math.inf, start: int = 0,
                  on_evaluation=None, reward=None, wall_before: float = 0.0, action_filter: float | None = None,
-                 frame_stack: int = 1):
+                 frame_stack: int = 1, observer: dict | None = None):
         super().__init__()
         self.on_evaluation = on_evaluation
         self.env_id, self.env_kwargs, self.seeds, self.every = env_id, env_kwargs, list(seeds), every
         self.folder, self.algo, self.residual, self.design = folder, algo, residual, design
         self.features, self.stop, self.reward, self.action_filter = features, stop, reward, action_filter
-        self.frame_stack = frame_stack
+        self.frame_stack, self.observer = frame_stack, observer
         self.history: list[dict[str, float]] = list(history or [])
         self.best = best
         self._next = (start // every + 1) * every
@@ -428,7 +429,7 @@ class _EvalOnSeeds(BaseCallback):
         clip = norm.clip_obs if norm is not None else 10.0
         eps = norm.epsilon if norm is not None else 1e-8
         return AgentPolicy(self.model, rms, clip, eps, self.residual, self.design, self.features,
-                           self.action_filter, self.frame_stack)
+                           self.action_filter, self.frame_stack, self.observer)
 
     def evaluate_now(self) -> dict[str, float]:
         """Save the current policy, evaluate the saved copy (exactly what best/ would hold), keep it if best."""
@@ -490,8 +491,10 @@ def _build_env(plan: RunPlan):
     venv = sb3_env if reward is None else TrainingRewardVecEnv(sb3_env, reward)   # sees the executed action
     venv = venv if res is None else ResidualVecEnv(venv, design, res[0], res[1])
     features = cfg.feature_map()
-    if features is not None:
-        venv = ErrorFeatures(venv, design.obs_layout, features)
+    if features is not None:                        # (with the observer: inside the low-pass, it sees what runs)
+        observer = cfg.observer()
+        venv = ErrorFeatures(venv, design.obs_layout, features,
+                             ObserverInput(design, **observer) if observer is not None else None)
     alpha = cfg.action_filter()
     if alpha is not None:                           # the network's input: [features, previous executed action]
         venv = LowPassActionVecEnv(venv, alpha)
@@ -616,7 +619,7 @@ def _learn(plan: RunPlan, model, venv, design, segment: int, command: str, callb
     evaluator = _EvalOnSeeds(plan.env_id, plan.env_kwargs, plan.eval_seeds, plan.eval_every, run, algo,
                              plan.residual, design, cfg.feature_map(), stop, meta["eval_history"], best, start,
                              on_evaluation, cfg.training_reward(), meta.get("wall_time_s", 0.0),
-                             cfg.action_filter(), cfg.stacked_frames())
+                             cfg.action_filter(), cfg.stacked_frames(), cfg.observer())
     evaluator.model = model                                  # learn() sets it too; the final evaluation needs it
     extra = [] if callback is None else (list(callback) if isinstance(callback, (list, tuple)) else [callback])
     interrupted = False

@@ -17,25 +17,50 @@ __all__ = ["ErrorFeatures", "LowPassActionVecEnv", "ResidualVecEnv"]
 
 
 class ErrorFeatures(VecEnvWrapper):
-    """Applies a feature map (default: the error features) to a VecEnv's observations."""
+    """Applies a feature map (default: the error features) to a VecEnv's observations; with ``observer`` (an
+    agents.observer_input.ObserverInput) the observer's estimate follows the features. It must see the executed
+    actions (inside the low-pass action's wrapper, never over a residual one)."""
 
-    def __init__(self, venv, layout: ObsLayout, features: FeatureMap | None = None):
+    def __init__(self, venv, layout: ObsLayout, features: FeatureMap | None = None, observer=None):
         self.layout = layout
         self.features = features or FeatureMap()
-        super().__init__(venv, observation_space=self.features.space(layout))
+        self.observer = observer
+        space = self.features.space(layout)
+        if observer is not None:
+            low = np.full(space.shape[0] + 3, -np.inf, dtype=np.float32)
+            space = type(space)(low, -low, dtype=np.float32)
+        super().__init__(venv, observation_space=space)
+
+    def _map(self, obs, starts=None):
+        x = self.features(obs, self.layout)
+        if self.observer is None:
+            return x
+        return np.concatenate([x, self.observer.observe(obs, starts).astype(np.float32)], axis=-1)
 
     def reset(self):
-        return self.features(self.venv.reset(), self.layout)
+        if self.observer is not None:
+            self.observer.reset()
+        return self._map(self.venv.reset())
 
     def step_async(self, actions) -> None:
+        if self.observer is not None:
+            self.observer.applied(actions)
         self.venv.step_async(actions)
 
     def step_wait(self):
         obs, rewards, dones, infos = self.venv.step_wait()
         for i in np.nonzero(dones)[0]:
             if "terminal_observation" in infos[i]:
-                infos[i]["terminal_observation"] = self.features(infos[i]["terminal_observation"], self.layout)
-        return self.features(obs, self.layout), rewards, dones, infos
+                terminal = infos[i]["terminal_observation"]
+                if self.observer is None:
+                    infos[i]["terminal_observation"] = self.features(terminal, self.layout)
+                else:                          # the ending episode's estimate, on the state before the restart
+                    rows = np.array(obs, dtype=np.float64, copy=True)
+                    rows[i] = terminal
+                    d = self.observer.peek(rows)[i]
+                    infos[i]["terminal_observation"] = np.concatenate(
+                        [self.features(terminal, self.layout), d.astype(np.float32)])
+        return self._map(obs, np.asarray(dones, dtype=bool)), rewards, dones, infos
 
 
 class LowPassActionVecEnv(VecEnvWrapper):

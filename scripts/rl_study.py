@@ -4,6 +4,7 @@
     uwmanip sweep sweeps/rl_track_smoother.yml # and the further tracking agents
     uwmanip sweep sweeps/rl_track_lowpass.yml
     uwmanip sweep sweeps/rl_track_stack.yml
+    uwmanip sweep sweeps/rl_track_observer.yml
     uwmanip sweep sweeps/rl_position.yml
     uwmanip sweep sweeps/rl_position_velocity.yml
     uwmanip sweep sweeps/rl_speed.yml          # optional: the learner configurations, time to result
@@ -237,7 +238,8 @@ def _family(policy: str) -> tuple[str, float] | None:
     """("PPO", 4.0) for "ppo-smooth-4", ("PPO, low-pass action", 0.0) for "ppo-lowpass", ("PPO, 4-frame
     history", 16.0) for "ppo-stack4-smooth-16"; None for others."""
     family = "PPO, low-pass action" if policy.startswith("ppo-lowpass") else \
-        "PPO, 4-frame history" if policy.startswith("ppo-stack4") else "PPO" if policy.startswith("ppo") else None
+        "PPO, 4-frame history" if policy.startswith("ppo-stack4") else \
+        "PPO, observer input" if policy.startswith("ppo-observer") else "PPO" if policy.startswith("ppo") else None
     if family is None:
         return None
     if "smooth" not in policy:
@@ -248,7 +250,8 @@ def _family(policy: str) -> tuple[str, float] | None:
         return None
 
 
-FAMILY_COLORS = {"PPO": "tab:blue", "PPO, low-pass action": "tab:purple", "PPO, 4-frame history": "tab:orange"}
+FAMILY_COLORS = {"PPO": "tab:blue", "PPO, low-pass action": "tab:purple", "PPO, 4-frame history": "tab:orange",
+                 "PPO, observer input": "tab:red"}
 
 
 def plot_front(rows: list[dict], path: Path, conditions=(PAPER, RANDOM, NOISELESS),
@@ -341,7 +344,8 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--track", type=Path, nargs="+",
                    default=[ROOT / "results" / "sweeps" / name
-                            for name in ("rl_track", "rl_track_smoother", "rl_track_lowpass", "rl_track_stack")],
+                            for name in ("rl_track", "rl_track_smoother", "rl_track_lowpass", "rl_track_stack",
+                                         "rl_track_observer")],
                    help="the tracking sweeps (their trials are pooled; the first holds the controllers)")
     p.add_argument("--position", type=Path, nargs="+",
                    default=[ROOT / "results" / "sweeps" / name for name in ("rl_position", "rl_position_velocity")],

@@ -17,10 +17,9 @@ from agents.config import load_config  # noqa: E402
 from agents.features import FeatureMap  # noqa: E402
 from agents.frame_stack import FrameStack  # noqa: E402
 from agents.policy import AgentPolicy  # noqa: E402
-from agents.train import train  # noqa: E402
 from agents.vec_env import make_sb3_vec_env  # noqa: E402
 from agents.vec_wrappers import ErrorFeatures  # noqa: E402
-from uwmanip_gym.evaluation import evaluate  # noqa: E402
+from agent_checks import assert_batched_equals_per_episode, train_tiny_ppo  # noqa: E402
 
 TRACK = "UWManip-Track-v0"
 SHORT = {"dt": 0.05}                                # 140-step episodes
@@ -61,15 +60,7 @@ def test_bad_frame_stack_values_are_refused(tmp_path):
 @pytest.fixture(scope="module")
 def stacked_agent(tmp_path_factory):
     """A tiny PPO with task-scaled features and frame_stack 3, trained by `uwmanip train`'s function."""
-    tmp = tmp_path_factory.mktemp("stack")
-    cfg = tmp / "ppo_stack.yml"
-    cfg.write_text(f"{TRACK}:\n  n_timesteps: 512\n  n_envs: 4\n  n_steps: 64\n  batch_size: 64\n  n_epochs: 1\n"
-                   "  normalize: \"dict(norm_obs=False, norm_reward=True)\"\n  frame_stack: 3\n"
-                   "  policy_kwargs: \"dict(net_arch=[16, 16])\"\n"
-                   "  env_wrapper:\n    - agents.features.TaskScaledFeaturesWrapper\n")
-    run = train("ppo", TRACK, hyperparams=cfg, runs_dir=tmp / "runs", progress=False, eval_seeds=[900],
-                env_kwargs=SHORT)
-    return run
+    return train_tiny_ppo(tmp_path_factory.mktemp("stack"), extra="  frame_stack: 3\n")
 
 
 def test_a_stacked_agent_saves_loads_and_acts_batched_as_per_episode(stacked_agent):
@@ -81,12 +72,7 @@ def test_a_stacked_agent_saves_loads_and_acts_batched_as_per_episode(stacked_age
     agent = AgentPolicy.load(stacked_agent / "best", design=env)
     assert agent.frames is not None and agent.frames.k == 3 and agent.actor is not None
     assert agent.actor.obs_size == 3 * (env.observation_space.shape[0] + FeatureMap("task_scaled").extra())
-    policies = {"stack": lambda e: AgentPolicy.load(stacked_agent / "best", design=e)}
-    batched = evaluate(policies, TRACK, [1, 2, 3], env_kwargs=SHORT, progress=False, keep_traces=True)
-    single = evaluate(policies, TRACK, [1, 2, 3], env_kwargs=SHORT, progress=False, keep_traces=True,
-                      batched=False)
-    for a, b in zip(batched.episodes, single.episodes):
-        np.testing.assert_array_equal(a.trace["tau"], b.trace["tau"])
+    assert_batched_equals_per_episode(stacked_agent / "best")
     # the history matters: the same observation after different pasts gives different actions
     obs = np.stack([env.reset(seed=s)[0] for s in (1, 2)])
     agent.reset()

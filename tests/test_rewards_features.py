@@ -30,6 +30,7 @@ from agents.policy import ActorModel, AgentPolicy, InferenceModel  # noqa: E402
 from agents.rewards import TrainingReward, TrainingRewardVecEnv, TrainingRewardWrapper  # noqa: E402
 from agents.vec_env import make_sb3_vec_env  # noqa: E402
 from agents.vec_wrappers import ErrorFeatures  # noqa: E402
+from agent_checks import assert_vec_equals_singles  # noqa: E402
 from uwmanip_gym import ObsLayout  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
@@ -430,21 +431,7 @@ def test_vec_task_scaled_features_equal_the_single_env_wrapper():
     venv = ErrorFeatures(base, base.venv.obs_layout, FeatureMap("task_scaled", **scales))
     singles = [TaskScaledFeaturesWrapper(gym.make(TRACK, **STAGGER), **scales) for _ in range(n)]
     assert venv.observation_space.shape == singles[0].observation_space.shape == (base.venv.obs_layout.size + 9,)
-    obs = venv.reset()
-    want = np.stack([s.reset(seed=30 + i)[0] for i, s in enumerate(singles)])
-    np.testing.assert_array_equal(obs, want)
-    n_done = 0
-    for k in range(steps):
-        obs, _, dones, infos = venv.step(actions[k])
-        for i, s in enumerate(singles):
-            o, _, term, trunc, _ = s.step(actions[k, i])
-            assert dones[i] == (term or trunc), (k, i)
-            if dones[i]:
-                n_done += 1
-                np.testing.assert_array_equal(infos[i]["terminal_observation"], o, err_msg=f"terminal {k} {i}")
-                o, _ = s.reset()
-            np.testing.assert_array_equal(obs[i], o, err_msg=f"step {k} env {i}")
-    assert n_done >= n
+    assert assert_vec_equals_singles(venv, singles, actions, seed=30) >= n
 
 
 # ==== config =========================================================================================================
