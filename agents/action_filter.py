@@ -24,6 +24,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from baselines.controller import episode_starts
+
 __all__ = ["LowPass", "LowPassActionWrapper", "check_alpha"]
 
 
@@ -58,9 +60,7 @@ class LowPass:
         """The previous actions of n rows (rows starting an episode cleared), for the network's input."""
         if self.previous is None or self.previous.shape[0] != n:
             self.previous = np.zeros((n, 3))
-        if episode_start is not None:
-            starts = np.broadcast_to(np.asarray(episode_start, dtype=bool).reshape(-1), (n,))
-            self.previous[starts] = 0.0
+        self.previous[episode_starts(episode_start, n)] = 0.0
         return self.previous
 
     def apply(self, u: np.ndarray) -> np.ndarray:

@@ -14,7 +14,7 @@ from pathlib import Path
 
 from uwmanip_gym import ENV_IDS, PROFILES
 
-from agents.compare import DEFAULT_CONTROLLERS, FIGURE_SEEDS, PAIRED_METRICS, TASK_IDS  # noqa: F401  (API)
+from agents.compare import TASK_IDS
 
 
 def _compare_errors(args: argparse.Namespace) -> str | None:

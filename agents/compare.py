@@ -12,7 +12,6 @@ by worker processes, agents/figures.py) and the printout.
 
 from __future__ import annotations
 
-import csv
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -59,9 +58,10 @@ def comparison_policies(env_ids: Sequence[str], names: Iterable[str] | None = No
     from baselines import ALL_CONTROLLERS, MPC_CONTROLLERS
 
     names = None if names is None else list(names)
-    unknown = set(names or ()) - set(known_policies())
+    known = known_policies()
+    unknown = set(names or ()) - set(known)
     if unknown:
-        raise ValueError(f"unknown policies {sorted(unknown)}; known: {known_policies()}")
+        raise ValueError(f"unknown policies {sorted(unknown)}; known: {known}")
     if set(names or ()) & set(MPC_CONTROLLERS):
         from baselines.nmpc import import_casadi
 
@@ -130,17 +130,6 @@ def paired_differences(ev, reference: str = "TSMC+DOB") -> list[dict[str, float]
     return rows
 
 
-def _write_csv(path: Path, rows: list[dict]) -> None:
-    """Atomically; no rows gives an empty file (not a stale one from an earlier run)."""
-    from uwmanip_gym.atomic import atomic_open
-
-    with atomic_open(path, "w", newline="") as f:
-        if rows:
-            w = csv.DictWriter(f, fieldnames=list(rows[0]))
-            w.writeheader()
-            w.writerows(rows)
-
-
 def write_comparison(ev, out: str | Path, disturbance: str | Any, wall_time_s: float | None = None,
                      figures: Mapping[str, bytes] | None = None) -> list[dict]:
     """Write the comparison's files into ``out`` (created if needed) and return the paper's claims checked.
@@ -151,7 +140,7 @@ def write_comparison(ev, out: str | Path, disturbance: str | Any, wall_time_s: f
     atomically.
     """
     from baselines.claims import paper_claims
-    from uwmanip_gym.atomic import atomic_open, atomic_write_text
+    from uwmanip_gym.atomic import atomic_open, atomic_write_csv, atomic_write_text
 
     out = Path(out)
     seeds = sorted({e.seed for e in ev.episodes})
@@ -159,8 +148,8 @@ def write_comparison(ev, out: str | Path, disturbance: str | Any, wall_time_s: f
     claims = paper_claims(ev)
     out.mkdir(parents=True, exist_ok=True)
     ev.to_csv(out / "episodes.csv")
-    _write_csv(out / "summary.csv", ev.summary())
-    _write_csv(out / "paired.csv", paired)
+    atomic_write_csv(out / "summary.csv", ev.summary())
+    atomic_write_csv(out / "paired.csv", paired)
     settings = {"disturbance": disturbance if isinstance(disturbance, str) else repr(disturbance), "seeds": seeds,
                 "tasks": ev.env_ids, "policies": ev.policies, "wall_time_s": wall_time_s}
     ev.to_json(out / "results.json", settings=settings, paired=paired, claims=claims)

@@ -124,13 +124,14 @@ class TrainConfig:
 
     def observer(self) -> dict[str, float] | None:
         """The disturbance observer input's arguments {alpha, scale} (agents/observer_input.py), or None."""
-        from agents.observer_input import check_positive
+        from agents.features import check_positive
 
         wrappers = self.wrappers()
         if OBSERVER_WRAPPER not in wrappers:
             return None
         kwargs = wrappers[OBSERVER_WRAPPER]
-        return {k: check_positive(k, kwargs.get(k, default)) for k, default in (("alpha", 2.0), ("scale", 0.05))}
+        return {k: check_positive(f"observer {k}", kwargs.get(k, default))
+                for k, default in (("alpha", 2.0), ("scale", 0.05))}
 
     def action_filter(self) -> float | None:
         """The low-pass action's alpha (agents/action_filter.py), or None without the filter."""

@@ -58,10 +58,11 @@ def task_scaled_features(obs: np.ndarray, layout: ObsLayout, obs_scale: float = 
                            np.tanh(e / np.float32(e_coarse)), np.tanh(edot / np.float32(rate_scale))], axis=-1)
 
 
-def _positive(name: str, value: Any) -> float:
+def check_positive(what: str, value: Any) -> float:
+    """value as a float if it is a finite real number > 0, else ValueError naming ``what``."""
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
             or not (math.isfinite(value) and value > 0):
-        raise ValueError(f"feature {name} must be a number > 0, got {value!r}")
+        raise ValueError(f"{what} must be a number > 0, got {value!r}")
     return float(value)
 
 
@@ -82,7 +83,7 @@ class FeatureMap:
         if self.kind not in FEATURE_KINDS:
             raise ValueError(f"feature kind must be one of {list(FEATURE_KINDS)}, got {self.kind!r}")
         for f in dataclasses.fields(self)[1:]:
-            object.__setattr__(self, f.name, _positive(f.name, getattr(self, f.name)))
+            object.__setattr__(self, f.name, check_positive(f"feature {f.name}", getattr(self, f.name)))
         if self.kind == "errors" and any(getattr(self, f.name) != f.default for f in dataclasses.fields(self)[1:]):
             raise ValueError("the error features have no scales; give them to kind='task_scaled'")
 

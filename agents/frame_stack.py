@@ -16,6 +16,8 @@ from typing import Any
 
 import numpy as np
 
+from baselines.controller import episode_starts
+
 __all__ = ["FrameStack", "check_frames"]
 
 MAX_FRAMES = 64
@@ -45,8 +47,6 @@ class FrameStack:
         if self.stacked is None or self.stacked.shape != (n, self.k * d) or self.stacked.dtype != x.dtype:
             self.stacked = np.zeros((n, self.k * d), dtype=x.dtype)
         self.stacked = np.roll(self.stacked, -d, axis=-1)
-        if episode_start is not None:
-            starts = np.broadcast_to(np.asarray(episode_start, dtype=bool).reshape(-1), (n,))
-            self.stacked[starts] = 0
+        self.stacked[episode_starts(episode_start, n)] = 0
         self.stacked[:, -d:] = x
         return self.stacked.copy()

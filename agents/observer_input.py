@@ -17,23 +17,22 @@ evaluation what it saw in training. It needs measured joint rates (not ``encoder
 
 from __future__ import annotations
 
-import math
-from typing import Any
-
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-__all__ = ["OBSERVER_EXTRA", "ObserverInput", "TaskScaledObserverWrapper", "check_positive"]
+from agents.features import check_positive
+from baselines.controller import episode_starts
+
+__all__ = ["OBSERVER_EXTRA", "ObserverInput", "TaskScaledObserverWrapper", "observer_space"]
 
 OBSERVER_EXTRA = 3                              # inputs it adds
 
 
-def check_positive(name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
-            or not (math.isfinite(value) and value > 0):
-        raise ValueError(f"observer {name} must be a number > 0, got {value!r}")
-    return float(value)
+def observer_space(features_space: spaces.Box) -> spaces.Box:
+    """The network's input space: the features' and the observer's three numbers after them."""
+    low = np.full(features_space.shape[0] + OBSERVER_EXTRA, -np.inf, dtype=np.float32)
+    return spaces.Box(low, -low, dtype=np.float32)
 
 
 class ObserverInput:
@@ -48,8 +47,8 @@ class ObserverInput:
 
     def __init__(self, design, alpha: float = 2.0, scale: float = 0.05):
         design = getattr(design, "unwrapped", design)
-        self.alpha = check_positive("alpha", alpha)
-        self.scale = check_positive("scale", scale)
+        self.alpha = check_positive("observer alpha", alpha)
+        self.scale = check_positive("observer scale", scale)
         self.layout = design.obs_layout
         if self.layout.encoder_only:
             raise ValueError("the observer input needs the measured joint rates: make the env with "
@@ -83,10 +82,8 @@ class ObserverInput:
         if self.n != n:                                 # a new batch: every row starts
             self.dob, self.n = self._make(), n
             starts = np.ones(n, dtype=bool)
-        elif episode_start is None:
-            starts = np.zeros(n, dtype=bool)
         else:
-            starts = np.broadcast_to(np.asarray(episode_start, dtype=bool).reshape(-1), (n,)).copy()
+            starts = episode_starts(episode_start, n)
         self.dob.reset_rows(n, starts)
         return self._advance(self.dob, rows)
 
@@ -116,8 +113,7 @@ class TaskScaledObserverWrapper(gym.Wrapper):
         self.features = FeatureMap("task_scaled", **scales)
         self.layout = env.unwrapped.obs_layout
         self.observer = ObserverInput(env.unwrapped, alpha, scale)
-        low = np.full(self.layout.size + self.features.extra() + OBSERVER_EXTRA, -np.inf, dtype=np.float32)
-        self.observation_space = spaces.Box(low, -low, dtype=np.float32)
+        self.observation_space = observer_space(self.features.space(self.layout))
 
     def _map(self, obs, start: bool):
         d = self.observer.observe(obs, np.array([start]))[0]

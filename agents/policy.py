@@ -82,7 +82,19 @@ class _NoOptimizer:
                            "loads the whole SB3 model)")
 
 
-class InferenceModel:
+class _ModelFile:
+    """A model loaded from a model.zip for acting; ``save`` copies that file (nothing is retrained)."""
+
+    batched = True
+    path: Path
+
+    def save(self, path: str | Path, exclude=None) -> None:
+        import shutil
+
+        shutil.copyfile(self.path, path)
+
+
+class InferenceModel(_ModelFile):
     """An SB3 ``model.zip`` loaded for acting: the policy network with its weights, the spaces, and ``save``
     (a copy of the file it came from); no optimiser, replay buffer or environment.
 
@@ -91,8 +103,6 @@ class InferenceModel:
         observation_space, action_space: the model's spaces.
         path: the model file.
     """
-
-    batched = True
 
     def __init__(self, path: str | Path):
         import inspect
@@ -117,13 +127,8 @@ class InferenceModel:
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = False):
         return self.policy.predict(observation, state, episode_start, deterministic)
 
-    def save(self, path: str | Path, exclude=None) -> None:
-        import shutil
 
-        shutil.copyfile(self.path, path)
-
-
-class ActorModel:
+class ActorModel(_ModelFile):
     """An agent's ``model.zip`` for acting without torch: the network's weights from the ``actor.npz`` next to
     it (agents/actor.py), its spaces, and ``save`` (a copy of the model file). ``policy`` (the SB3 network, for
     stochastic actions or inspection) loads the model file through torch when first asked for.
@@ -133,8 +138,6 @@ class ActorModel:
         observation_space, action_space: the model's spaces (Boxes).
         path: the model file.
     """
-
-    batched = True
 
     def __init__(self, path: str | Path, actor: MLPActor):
         from gymnasium import spaces
@@ -161,10 +164,6 @@ class ActorModel:
             return self.policy.predict(observation, state, episode_start, deterministic)
         return self.actor(observation).astype(np.float32), state
 
-    def save(self, path: str | Path, exclude=None) -> None:
-        import shutil
-
-        shutil.copyfile(self.path, path)
 
 
 def _actor_next_to(model_file: Path) -> MLPActor | None:

@@ -10,6 +10,7 @@ from stable_baselines3.common.vec_env import VecEnvWrapper
 
 from agents.action_filter import LowPass, _space, _with_previous
 from agents.features import FeatureMap
+from agents.observer_input import observer_space
 from agents.residual import _check_scale, combine, make_controller
 from uwmanip_gym import ObsLayout
 
@@ -26,10 +27,7 @@ class ErrorFeatures(VecEnvWrapper):
         self.features = features or FeatureMap()
         self.observer = observer
         space = self.features.space(layout)
-        if observer is not None:
-            low = np.full(space.shape[0] + 3, -np.inf, dtype=np.float32)
-            space = type(space)(low, -low, dtype=np.float32)
-        super().__init__(venv, observation_space=space)
+        super().__init__(venv, observation_space=space if observer is None else observer_space(space))
 
     def _map(self, obs, starts=None):
         x = self.features(obs, self.layout)
@@ -49,17 +47,14 @@ class ErrorFeatures(VecEnvWrapper):
 
     def step_wait(self):
         obs, rewards, dones, infos = self.venv.step_wait()
-        for i in np.nonzero(dones)[0]:
-            if "terminal_observation" in infos[i]:
-                terminal = infos[i]["terminal_observation"]
-                if self.observer is None:
-                    infos[i]["terminal_observation"] = self.features(terminal, self.layout)
-                else:                          # the ending episode's estimate, on the state before the restart
-                    rows = np.array(obs, dtype=np.float64, copy=True)
-                    rows[i] = terminal
-                    d = self.observer.peek(rows)[i]
-                    infos[i]["terminal_observation"] = np.concatenate(
-                        [self.features(terminal, self.layout), d.astype(np.float32)])
+        ended = [i for i in np.nonzero(dones)[0] if "terminal_observation" in infos[i]]
+        if ended and self.observer is not None:        # the ending episodes' estimates, before their rows restart
+            rows = np.array(obs, dtype=np.float64, copy=True)
+            rows[ended] = [infos[i]["terminal_observation"] for i in ended]
+            d = self.observer.peek(rows).astype(np.float32)
+        for i in ended:
+            x = self.features(infos[i]["terminal_observation"], self.layout)
+            infos[i]["terminal_observation"] = x if self.observer is None else np.concatenate([x, d[i]])
         return self._map(obs, np.asarray(dones, dtype=bool)), rewards, dones, infos
 
 

@@ -11,12 +11,19 @@ import numpy as np
 
 from uwmanip_gym import ArmModel, ObsLayout
 
-__all__ = ["Controller", "require_finite", "sig", "validate_gains"]
+__all__ = ["Controller", "episode_starts", "require_finite", "sig", "validate_gains"]
 
 
 def sig(x: np.ndarray, beta: float) -> np.ndarray:
     """Signed power sig(x)^beta = |x|^beta sign(x) (finite at 0 for beta > 0)."""
     return np.sign(x) * np.abs(x) ** beta
+
+
+def episode_starts(episode_start, n: int) -> np.ndarray:
+    """SB3's ``episode_start`` as n bools, one per row (None: no row starts; one value: all rows alike)."""
+    if episode_start is None:
+        return np.zeros(n, dtype=bool)
+    return np.broadcast_to(np.asarray(episode_start, dtype=bool).reshape(-1), (n,))
 
 
 def require_finite(parts: dict[str, np.ndarray]) -> None:
@@ -116,12 +123,11 @@ class Controller:
         n = parts["q"].shape[0]
         if n != self._n:
             self.reset(n)
-        if episode_start is not None:
-            starts = np.broadcast_to(np.asarray(episode_start, dtype=bool).reshape(-1), (n,))
-            if starts.any():
-                self._reset_rows(starts)
-                if self._q_prev is not None:
-                    self._q_prev[starts] = np.nan
+        starts = episode_starts(episode_start, n)
+        if starts.any():
+            self._reset_rows(starts)
+            if self._q_prev is not None:
+                self._q_prev[starts] = np.nan
         parts["qd"] = self._joint_rates(parts)
         tau = self.torque(parts)
         action = np.clip(tau / self.torque_limits, -1.0, 1.0)

@@ -35,8 +35,6 @@ the same folders); the shipped agent is the median seed, never the best.
 from __future__ import annotations
 
 import argparse
-import csv
-import io
 import json
 import math
 import sys
@@ -49,7 +47,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from agents.runs import best_evaluation  # noqa: E402
-from uwmanip_gym.atomic import atomic_write_text  # noqa: E402
+from uwmanip_gym.atomic import atomic_write_csv, atomic_write_text  # noqa: E402
 from uwmanip_gym.statistics import summarize  # noqa: E402
 
 METRICS = ("joint_rmse", "torque_fluctuation", "settling_time", "overshoot", "task_rmse", "torque_rms", "diverged")
@@ -141,15 +139,6 @@ def validation_rmse(controller: str, env_id: str, seeds, env_kwargs: dict) -> fl
 
 
 # ---- tables ----------------------------------------------------------------------------------------------------
-def _write_csv(path: Path, rows: list[dict]) -> None:
-    buf = io.StringIO()
-    cols = list(dict.fromkeys(k for r in rows for k in r))
-    w = csv.DictWriter(buf, fieldnames=cols, restval="")
-    w.writeheader()
-    w.writerows(rows)
-    atomic_write_text(path, buf.getvalue())
-
-
 def per_seed_rows(study: str, trials: list[dict], episodes_of) -> list[dict]:
     rows = []
     for t in trials:
@@ -413,9 +402,9 @@ def main(argv=None) -> int:
         plot_curves(sweep_trials, refs, args.out / "fig_learner_speed.png",
                     "PPO learner configurations: validation RMSE against training time")
 
-    _write_csv(args.out / "per_seed.csv", per_seed)
-    _write_csv(args.out / "summary.csv", summary)
-    _write_csv(args.out / "time_to_result.csv", ttr)
+    atomic_write_csv(args.out / "per_seed.csv", per_seed)
+    atomic_write_csv(args.out / "summary.csv", summary)
+    atomic_write_csv(args.out / "time_to_result.csv", ttr)
     atomic_write_text(args.out / "summary.md", summary_markdown(summary))
     if "tracking" in loaded:
         plot_front(summary, args.out / "fig_accuracy_smoothness.png")

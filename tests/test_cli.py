@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from agents import cli
+from agents import cli, compare
 
 VERDICTS = {"holds", "does not hold", "inconclusive"}
 FIGURES = ("fig_position_joint_errors.png", "fig_track_joint_errors.png", "fig_track_tip_path.png",
@@ -49,18 +49,18 @@ def test_figures_are_png_images(compare_run):
 def test_csv_outputs_have_one_row_per_episode_policy_and_comparison(compare_run):
     _, out = compare_run
     episodes = list(csv.DictReader(open(out / "episodes.csv")))
-    assert len(episodes) == 2 * len(cli.DEFAULT_CONTROLLERS) * 2         # tasks x policies x seeds
-    assert {r["policy"] for r in episodes} == set(cli.DEFAULT_CONTROLLERS)
+    assert len(episodes) == 2 * len(compare.DEFAULT_CONTROLLERS) * 2         # tasks x policies x seeds
+    assert {r["policy"] for r in episodes} == set(compare.DEFAULT_CONTROLLERS)
     assert {r["env_id"] for r in episodes} == {"UWManip-Position-v0", "UWManip-Track-v0"}
     assert {r["seed"] for r in episodes} == {"0", "1"}
     for r in episodes:
         assert float(r["joint_rmse"]) > 0 and float(r["diverged"]) == 0.0
     summary = list(csv.DictReader(open(out / "summary.csv")))
-    assert len(summary) == 2 * len(cli.DEFAULT_CONTROLLERS)
+    assert len(summary) == 2 * len(compare.DEFAULT_CONTROLLERS)
     assert all(r["episodes"] == "2" for r in summary)
     paired = list(csv.DictReader(open(out / "paired.csv")))
-    others = set(cli.DEFAULT_CONTROLLERS) - {"TSMC+DOB"}
-    assert len(paired) == 2 * len(cli.PAIRED_METRICS) * len(others)  # tasks x metrics x (PID, SMC, CTC, ...)
+    others = set(compare.DEFAULT_CONTROLLERS) - {"TSMC+DOB"}
+    assert len(paired) == 2 * len(compare.PAIRED_METRICS) * len(others)  # tasks x metrics x (PID, SMC, CTC, ...)
     assert {r["a"] for r in paired} == {"TSMC+DOB"} and {r["b"] for r in paired} == others
     assert all(r["n"] == "2" for r in paired)
 
@@ -71,7 +71,7 @@ def test_results_json_holds_settings_and_claims(compare_run):
     assert data["settings"]["seeds"] == [0, 1]
     assert data["settings"]["disturbance"] == "paper"
     assert data["settings"]["tasks"] == ["UWManip-Position-v0", "UWManip-Track-v0"]
-    assert len(data["episodes"]) == 2 * len(cli.DEFAULT_CONTROLLERS) * 2
+    assert len(data["episodes"]) == 2 * len(compare.DEFAULT_CONTROLLERS) * 2
     claims = data["claims"]
     assert len(claims) == 10
     for c in claims:

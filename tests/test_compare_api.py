@@ -10,8 +10,8 @@ import pytest
 
 import uwmanip_gym  # noqa: F401  (registers the envs)
 from agents import cli
-from agents.compare import (DEFAULT_CONTROLLERS, TASK_IDS, comparison_policies, paired_differences, run_comparison,
-                            write_comparison)
+from agents.compare import (DEFAULT_CONTROLLERS, PAIRED_METRICS, TASK_IDS, comparison_policies, paired_differences,
+                            run_comparison, write_comparison)
 from agents.pretrained import PRETRAINED, display_name
 from baselines import CONTROLLERS
 from uwmanip_gym.evaluation import evaluate
@@ -48,7 +48,7 @@ def test_run_comparison_is_evaluate_on_identical_episodes():
     for a, b in zip(ev.episodes, direct.episodes):
         np.testing.assert_equal(a.metrics, b.metrics)                 # bitwise (NaN where a metric does not apply)
     rows = paired_differences(ev)
-    assert {r["b"] for r in rows} == {"PID"} and len(rows) == len(cli.PAIRED_METRICS)
+    assert {r["b"] for r in rows} == {"PID"} and len(rows) == len(PAIRED_METRICS)
 
 
 def test_the_api_writes_what_the_command_writes(tmp_path):

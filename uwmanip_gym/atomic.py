@@ -15,7 +15,8 @@ import tempfile
 from pathlib import Path
 from typing import IO, Iterator
 
-__all__ = ["atomic_open", "atomic_write_bytes", "atomic_write_json", "atomic_write_text", "strict_json"]
+__all__ = ["atomic_open", "atomic_write_bytes", "atomic_write_csv", "atomic_write_json", "atomic_write_text",
+           "strict_json"]
 
 _MODES = {"w", "wt", "wb"}
 
@@ -117,3 +118,20 @@ def strict_json(x):
 def atomic_write_json(path: str | os.PathLike, data) -> None:
     """Write data as strict JSON (:func:`strict_json`; indented), atomically."""
     atomic_write_text(path, json.dumps(strict_json(data), indent=1, allow_nan=False))
+
+
+def atomic_write_csv(path: str | os.PathLike, rows, columns=None) -> None:
+    """Rows (dicts) as CSV, atomically: the ``columns`` given (keys a row lacks are empty, keys not listed are
+    left out), or every key of the rows in order of first appearance; no columns gives an empty file (not a
+    stale one from an earlier run)."""
+    import csv
+    import io
+
+    rows = list(rows)
+    cols = list(columns) if columns is not None else list(dict.fromkeys(k for r in rows for k in r))
+    buf = io.StringIO()
+    if cols:
+        w = csv.DictWriter(buf, fieldnames=cols, restval="", extrasaction="ignore")
+        w.writeheader()
+        w.writerows(rows)
+    atomic_write_text(path, buf.getvalue())

@@ -17,13 +17,11 @@ enter the statistics like any other episode's (the IQM is robust to a few of the
 
 from __future__ import annotations
 
-import csv
-import io
 import math
 import re
 from collections import defaultdict
 from pathlib import Path
-from typing import Any, Iterable, Sequence
+from typing import Any, Iterable
 
 import numpy as np
 
@@ -37,18 +35,6 @@ def _metrics() -> list[str]:
     from uwmanip_gym.evaluation import METRICS
 
     return list(METRICS)
-
-
-def _write_csv(path: Path, rows: list[dict], columns: Sequence[str] | None = None) -> None:
-    from uwmanip_gym.atomic import atomic_write_text
-
-    buf = io.StringIO()
-    cols = list(columns) if columns is not None else (list(rows[0]) if rows else [])
-    if cols:
-        w = csv.DictWriter(buf, fieldnames=cols, extrasaction="ignore")
-        w.writeheader()
-        w.writerows(rows)
-    atomic_write_text(path, buf.getvalue())
 
 
 def _coords(t) -> dict[str, Any]:
@@ -327,7 +313,7 @@ def _figures(out: Path, spec, outcomes, summary) -> list[str]:
 # ---- all of it ----------------------------------------------------------------------------------------------
 def write_report(out: str | Path, spec, outcomes, figures: bool = True) -> list[dict]:
     """Write every file of the module docstring into ``out``; returns the summary rows."""
-    from uwmanip_gym.atomic import atomic_write_text
+    from uwmanip_gym.atomic import atomic_write_csv, atomic_write_text
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -348,15 +334,15 @@ def write_report(out: str | Path, spec, outcomes, figures: bool = True) -> list[
         for h in info.get("curve", []):
             curves.append({**_coords(t), "disturbance": t.disturbance, **h})
     coord_cols = ["trial", "policy", "kind", "source", "env_id", "disturbance"]
-    _write_csv(out / "trials.csv", rows, coord_cols + ["grid", "grid_value", "train_seed", "eval_seed"] + metrics
+    atomic_write_csv(out / "trials.csv", rows, coord_cols + ["grid", "grid_value", "train_seed", "eval_seed"] + metrics
                + ["node_id", "host", "started"])
-    _write_csv(out / "status.csv", status, coord_cols + ["train_seed", "status", "node_id", "host", "started",
+    atomic_write_csv(out / "status.csv", status, coord_cols + ["train_seed", "status", "node_id", "host", "started",
                                                          "wall_time_s", "error"])
-    _write_csv(out / "curves.csv", curves, coord_cols + ["train_seed", "timesteps", "wall_time_s", "return",
+    atomic_write_csv(out / "curves.csv", curves, coord_cols + ["train_seed", "timesteps", "wall_time_s", "return",
                                                          "train_return", "joint_rmse", "task_rmse",
                                                          "torque_fluctuation"])
     summary = summary_rows(outcomes, spec.bootstrap_resamples, spec.bootstrap_seed, spec.confidence)
-    _write_csv(out / "summary.csv", summary, list(summary[0]) if summary else ["policy", "env_id", "disturbance"])
+    atomic_write_csv(out / "summary.csv", summary, list(summary[0]) if summary else ["policy", "env_id", "disturbance"])
     names = _figures(out, spec, outcomes, summary) if figures and summary else []
     atomic_write_text(out / "report.md", _report_md(spec, outcomes, summary, names, spec.confidence) + "\n")
     return summary
