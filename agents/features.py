@@ -27,6 +27,7 @@ import numpy as np
 from gymnasium import spaces
 
 from uwmanip_gym import ObsLayout
+from uwmanip_gym import portable as pm
 
 __all__ = ["FEATURE_KINDS", "ErrorFeaturesWrapper", "FeatureMap", "TaskScaledFeaturesWrapper",
            "error_features", "task_scaled_features"]
@@ -54,8 +55,14 @@ def task_scaled_features(obs: np.ndarray, layout: ObsLayout, obs_scale: float = 
     (..., size + 9); every entry is bounded by the observation's range times obs_scale, or by 1."""
     obs = np.asarray(obs, dtype=np.float32)
     e, edot = _errors(obs, layout)
-    return np.concatenate([obs * np.float32(obs_scale), np.tanh(e / np.float32(e_fine)),
-                           np.tanh(e / np.float32(e_coarse)), np.tanh(edot / np.float32(rate_scale))], axis=-1)
+    return np.concatenate([obs * np.float32(obs_scale), _tanh32(e / np.float32(e_fine)),
+                           _tanh32(e / np.float32(e_coarse)), _tanh32(edot / np.float32(rate_scale))], axis=-1)
+
+
+def _tanh32(x: np.ndarray) -> np.ndarray:
+    """tanh as float32, the same bits on every CPU (numpy's float32 tanh has AVX2 and AVX-512 loops that round
+    differently): float64 :func:`uwmanip_gym.portable.tanh`, rounded once."""
+    return pm.tanh_array(x).astype(np.float32)
 
 
 def check_positive(what: str, value: Any) -> float:

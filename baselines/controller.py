@@ -10,13 +10,15 @@ from typing import Any, ClassVar
 import numpy as np
 
 from uwmanip_gym import ArmModel, ObsLayout
+from uwmanip_gym import portable as pm
 
 __all__ = ["Controller", "episode_starts", "require_finite", "sig", "validate_gains"]
 
 
 def sig(x: np.ndarray, beta: float) -> np.ndarray:
-    """Signed power sig(x)^beta = |x|^beta sign(x) (finite at 0 for beta > 0)."""
-    return np.sign(x) * np.abs(x) ** beta
+    """Signed power sig(x)^beta = |x|^beta sign(x) (finite at 0 for beta > 0), the same bits on every CPU
+    (:mod:`uwmanip_gym.portable`: numpy's power loop differs by CPU)."""
+    return np.sign(x) * pm.power_array(np.abs(x), beta)
 
 
 def episode_starts(episode_start, n: int) -> np.ndarray:

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from baselines.controller import Controller, sig, validate_gains
+from uwmanip_gym import portable as pm
 
 __all__ = ["DisturbanceObserver", "ObserverRows", "TSMCDOB", "TSMCDOBEq", "TSMCDOBGains"]
 
@@ -109,7 +110,8 @@ class DisturbanceObserver:
         z_start = -alpha * qd
         u = n - self._tau_prev - alpha * qd
         rhs = np.einsum("nij,nj->ni", M, self._z) + alpha * self.dt * u
-        z_next = np.linalg.solve(M + alpha * self.dt * np.eye(3), rhs[..., None])[..., 0]
+        # a fixed-order 3x3 elimination: LAPACK's solve rounds by the CPU's OpenBLAS kernel
+        z_next = pm.solve3(np.ascontiguousarray(M + alpha * self.dt * np.eye(3)), rhs, np.empty_like(rhs))
         self._z = np.where(fresh[:, None], z_start, z_next)
         self._fresh[:] = False
         self._d_hat = self._z + alpha * qd
@@ -161,7 +163,7 @@ class TSMCDOB(ObserverRows, Controller):
         s = edot + gamma * sig(e, g.beta)
         v = parts["qdd_ref"] + g.ks * sig(s, g.beta)
         if g.equivalent_term:
-            v = v + gamma * g.beta * np.maximum(np.abs(e), g.e_floor) ** (g.beta - 1.0) * edot
+            v = v + gamma * g.beta * pm.power_array(np.maximum(np.abs(e), g.e_floor), g.beta - 1.0) * edot
         return np.einsum("nij,nj->ni", M, v) + n - d_hat
 
     def _applied(self, tau: np.ndarray) -> None:

@@ -18,6 +18,7 @@ from baselines import tune
 from baselines.ctc import CTC_DOB_GAINS, CTC_GAINS
 from baselines.tsmc_dob import DisturbanceObserver
 from uwmanip_gym import PAPER_POSITIONING, DisturbanceConfig, SetpointTask
+from uwmanip_gym import portable as pm
 from uwmanip_gym.evaluation import run_episode
 
 POS, TRK = uwmanip_gym.ENV_IDS
@@ -81,7 +82,8 @@ def test_ctc_dob_is_ctc_minus_the_estimate_of_the_shared_observer():
 
 def test_tsmc_dob_with_the_shared_observer_acts_as_the_inline_observer_did():
     """TSMC+DOB's numbers did not change when its observer moved to DisturbanceObserver: the observer equations
-    of eqs. (11)-(13) written out here give bit for bit the same actions over a disturbed episode."""
+    of eqs. (11)-(13) written out here give bit for bit the same actions over a disturbed episode (with the
+    CPU-independent solve and power of uwmanip_gym.portable that the controller uses)."""
     env = gym.make(TRK, disturbance="paper")
     u = env.unwrapped
     ctrl = TSMCDOB.from_env(env)
@@ -97,11 +99,11 @@ def test_tsmc_dob_with_the_shared_observer_acts_as_the_inline_observer_did():
             z = -g.alpha * qd
         else:
             rhs = np.einsum("nij,nj->ni", M, z) + g.alpha * u.dt * (n - tau_prev - g.alpha * qd)
-            z = np.linalg.solve(M + g.alpha * u.dt * np.eye(3), rhs[..., None])[..., 0]
+            z = pm.solve3(M + g.alpha * u.dt * np.eye(3), rhs, np.empty_like(rhs))
         d_hat = z + g.alpha * qd
         e, edot = parts["q_ref"] - q, parts["qd_ref"] - qd
-        s = edot + np.asarray(g.gamma) * np.sign(e) * np.abs(e) ** g.beta
-        v = parts["qdd_ref"] + g.ks * np.sign(s) * np.abs(s) ** g.beta
+        s = edot + np.asarray(g.gamma) * np.sign(e) * pm.power_array(np.abs(e), g.beta)
+        v = parts["qdd_ref"] + g.ks * np.sign(s) * pm.power_array(np.abs(s), g.beta)
         tau = np.einsum("nij,nj->ni", M, v) + n - d_hat
         expected = np.clip(tau / u.torque_limits, -1.0, 1.0)
         action, _ = ctrl.predict(obs, episode_start=[k == 0])

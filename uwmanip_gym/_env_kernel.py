@@ -18,6 +18,7 @@ import math
 
 from numba import njit, prange
 
+from uwmanip_gym import portable as pm
 from uwmanip_gym._kernels import (arm_trig, coriolis_entries, friction_torque, gravity_entries, has_friction,
                                   hydro_entries, integrate, mass_entries, plant_accelerations, reference, signum,
                                   smooth_accelerations, smooth_rk4, strip_normal_speeds, tip_position)
@@ -120,7 +121,7 @@ def _form_flow(e):
         for k in range(2):
             for j in range(N_STRIPS):
                 rate = exo.strouhal[k] * fl.lift[k, j]          # 2 pi St |w_n| / D [rad/s]
-                fl.lift[k, j] = exo.lift[k] * math.sin(st.lift_phase[k, j] + 0.5 * rate * dt)
+                fl.lift[k, j] = exo.lift[k] * pm.sin(st.lift_phase[k, j] + 0.5 * rate * dt)
                 st.lift_phase[k, j] += rate * dt
         fl.lifting = True
 

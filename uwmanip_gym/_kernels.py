@@ -19,6 +19,7 @@ import math
 import numpy as np
 from numba import njit
 
+from uwmanip_gym import portable as pm
 from uwmanip_gym.layouts import COEFFICIENTS, N_STRIPS, TASK, TASK_SETPOINT, field_slice, words
 
 # Flat indices of ArmModel.coefficients (the float64 buffer of a COEFFICIENTS record), for code that reads the
@@ -44,14 +45,12 @@ def arm_trig(q1, q2, q3, psi3_direct=False):
     psi3's come by angle addition from those of q2 and q3 (the dynamics), or with ``psi3_direct`` as
     sin(q2 + q3), cos(q2 + q3) (the kinematics: tip, Jacobian and reference; they differ in the last bit, so
     each keeps what -v0 computed). Unused values cost nothing once inlined."""
-    s1 = math.sin(q1)
-    c1 = math.cos(q1)
-    s2 = math.sin(q2)
-    c2 = math.cos(q2)
-    s3 = math.sin(q3)
-    c3 = math.cos(q3)
+    s1, c1 = pm.sincos(q1)
+    s2, c2 = pm.sincos(q2)
+    s3, c3 = pm.sincos(q3)
     if psi3_direct:
-        return s1, c1, s2, c2, s3, c3, math.sin(q2 + q3), math.cos(q2 + q3)
+        s23, c23 = pm.sincos(q2 + q3)
+        return s1, c1, s2, c2, s3, c3, s23, c23
     return s1, c1, s2, c2, s3, c3, s2 * c3 + c2 * s3, c2 * c3 - s2 * s3
 
 
@@ -544,9 +543,10 @@ def inverse_kinematics(c, x, y, z, elbow, clip, out):
         status = 1
     cos3 = (d2 - L2 * L2 - L3 * L3) / (2.0 * L2 * L3)
     cos3 = min(1.0, max(-1.0, cos3))
-    q3 = elbow * math.acos(cos3)
-    out[0] = math.atan2(y, x)
-    out[1] = math.atan2(h, rad) - math.atan2(L3 * math.sin(q3), L2 + L3 * math.cos(q3))
+    q3 = elbow * pm.acos(cos3)
+    out[0] = pm.atan2(y, x)
+    s3, c3 = pm.sincos(q3)
+    out[1] = pm.atan2(h, rad) - pm.atan2(L3 * s3, L2 + L3 * c3)
     out[2] = q3
     return status
 
@@ -581,8 +581,7 @@ def reference(c, task, t, q_ref, qd_ref, qdd_ref, ee_ref):
         return
     w = task.omega
     ph = w * t + task.phase
-    sp = math.sin(ph)
-    cp = math.cos(ph)
+    sp, cp = pm.sincos(ph)
     p = np.empty(9)                            # p, pd, pdd
     for i in range(3):
         a = task.axis_sin[i]

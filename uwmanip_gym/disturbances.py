@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from uwmanip_gym import portable as pm
 from uwmanip_gym.params import ArmParams
 from uwmanip_gym.streams import StreamKeys, counter_uniforms
 from uwmanip_gym.validation import check_flag, check_real, check_reals
@@ -342,6 +343,6 @@ def draw_episode(params: ArmParams, config: DisturbanceConfig, dt: float, seed_s
         after = {}
         event_step = np.iinfo(np.int32).max
     heading = 2.0 * math.pi * counter_uniforms(keys["current_mean"], 1)[0]
-    mean = config.current_speed * np.array([math.cos(heading), math.sin(heading), 0.0])
+    mean = config.current_speed * np.array([pm.cos(heading), pm.sin(heading), 0.0])
     payload_after = after.get("payload_mass", changes["payload_mass"])
     return EpisodeDraw(changes, payload_after, event_step, mean, keys, after)

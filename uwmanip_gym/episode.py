@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from uwmanip_gym import portable as pm
 from uwmanip_gym.disturbances import DisturbanceConfig, EpisodeDraw, draw_episode
 from uwmanip_gym.layouts import EPISODE, KEYS, N_STRIPS, N_WAVES, field_slice, new_buffer
 from uwmanip_gym.model import ArmModel, coefficients
@@ -61,7 +62,7 @@ def episode_spec(params: ArmParams, nominal_model: ArmModel, disturbance: Distur
     buf[field_slice(EPISODE, "nominal")] = nominal_model.coefficients
     e = buf.view(EPISODE)[0]                      # named writes (slow on np.void, but only once per env)
     exo = e["exo"]
-    phi = math.exp(-dt / disturbance.current_time_constant)
+    phi = pm.exp(-dt / disturbance.current_time_constant)
     stat = np.array([disturbance.current_std, disturbance.current_std, disturbance.current_vertical_std])
     exo["phi"] = phi
     exo["sig_stat"] = stat
@@ -80,7 +81,7 @@ def episode_spec(params: ArmParams, nominal_model: ArmModel, disturbance: Distur
                                            disturbance.wave_peak_enhancement, N_WAVES)
         exo["waves"] = True
         exo["wave_u"], exo["wave_a"] = orbital_amplitudes(omega, amplitude, disturbance.wave_depth, params.gravity)
-        exo["wave_rot"] = np.stack([np.cos(omega * dt), np.sin(omega * dt)], axis=-1)
+        exo["wave_rot"] = np.stack([pm.cos_array(omega * dt), pm.sin_array(omega * dt)], axis=-1)
     cfg = e["settings"]
     cfg["dt"] = dt
     cfg["substeps"] = substeps
@@ -159,8 +160,8 @@ def new_episode(spec: EpisodeSpec, seed_seq: np.random.SeedSequence, buffer: np.
         buffer[_LIFT_PHASE] = np.repeat(phase, N_STRIPS)
     if config.wave_height > 0.0:
         heading = 2.0 * math.pi * counter_uniforms(draw.keys["wave_heading"], 1)[0]
-        buffer[_WAVE_DIR] = (math.cos(heading), math.sin(heading))
+        buffer[_WAVE_DIR] = (pm.cos(heading), pm.sin(heading))
         eps = 2.0 * math.pi * counter_uniforms(draw.keys["wave_phase"], N_WAVES)
         psi = eps - spec.wave_omega * (0.5 * spec.dt)               # at the middle of step 0
-        buffer[_WAVE_PHASE] = np.stack([np.cos(psi), np.sin(psi)], axis=-1).ravel()
+        buffer[_WAVE_PHASE] = np.stack([pm.cos_array(psi), pm.sin_array(psi)], axis=-1).ravel()
     return Episode(spec, buffer, draw, task)

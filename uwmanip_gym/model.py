@@ -15,6 +15,7 @@ import numpy as np
 from numba import njit
 
 from uwmanip_gym import _kernels as K
+from uwmanip_gym import portable as pm
 from uwmanip_gym.layouts import COEFFICIENTS, field_slice, words
 from uwmanip_gym.params import ArmParams
 
@@ -99,7 +100,9 @@ def finite_cylinder_drag_ratio(aspect_ratio: float) -> float:
     elif aspect_ratio >= lam[-1]:
         value = INFINITE_CYLINDER_DRAG - (INFINITE_CYLINDER_DRAG - cd[-1]) * lam[-1] / aspect_ratio
     else:
-        value = float(np.interp(math.log(aspect_ratio), np.log(lam), cd))
+        x, j = pm.log(aspect_ratio), int(np.searchsorted(lam, aspect_ratio)) - 1     # lam[j] < ratio <= lam[j+1]
+        x0, x1 = pm.log(lam[j]), pm.log(lam[j + 1])
+        value = cd[j] + (cd[j + 1] - cd[j]) * (x - x0) / (x1 - x0)
     return value / INFINITE_CYLINDER_DRAG
 
 

@@ -19,6 +19,8 @@ import math
 import numpy as np
 from numba import njit
 
+from uwmanip_gym import portable as pm
+
 __all__ = ["LEGACY_WORDS", "STREAMS", "StreamKeys", "counter_normal_pair", "counter_uniforms", "derived_key",
            "normal3"]
 
@@ -89,8 +91,9 @@ def counter_normal_pair(key, m):
     """Normal numbers 2m and 2m + 1 of the stream with the given key (Box-Muller on splitmix64 outputs 2m, 2m + 1)."""
     u1 = (float(_splitmix(key, 2 * m) >> np.uint64(11)) + 0.5) * _SCALE
     u2 = float(_splitmix(key, 2 * m + 1) >> np.uint64(11)) * _SCALE
-    r = math.sqrt(-2.0 * math.log(u1))
-    return r * math.cos(2.0 * math.pi * u2), r * math.sin(2.0 * math.pi * u2)
+    r = math.sqrt(-2.0 * pm.log(u1))
+    s, c = pm.sincos(2.0 * math.pi * u2)
+    return r * c, r * s
 
 
 @njit(cache=True)

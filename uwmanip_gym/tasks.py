@@ -7,12 +7,14 @@ from the inverse kinematics with the analytic rates qd_d = J^-1 pd and qdd_d = J
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from uwmanip_gym import _kernels as K
+from uwmanip_gym import portable as pm
 from uwmanip_gym.layouts import TASK, TASK_PATH, TASK_SETPOINT, new_buffer
 from uwmanip_gym.model import ELBOW_BRANCHES, ArmModel
 from uwmanip_gym.validation import check_choice, check_flag, check_int, check_real, check_reals
@@ -107,7 +109,7 @@ class PathTask:
         v["phase"] = self.phase
         v["elbow"] = ELBOW_BRANCHES[self.elbow]
         v["clip"] = self.clip
-        v["azimuth"] = math.atan2(self.center[1], self.center[0])
+        v["azimuth"] = pm.atan2(self.center[1], self.center[0])
         if not self.clip:
             # fail at construction, not mid-episode, when the path leaves the workspace
             model.ik(self.position(np.linspace(0.0, self.duration, 64)), self.elbow)
@@ -202,28 +204,73 @@ def random_setpoint(rng: np.random.Generator, duration: float = 5.0) -> Setpoint
     return SetpointTask(q0=tuple(q0), qf=tuple(qf), duration=duration)
 
 
+def _dot3(a, b) -> float:
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _householder_pair(g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The first two columns of Q in the QR decomposition g = QR of a 3x3 matrix, signed as LAPACK's Householder
+    QR signs them (``numpy.linalg.qr``: each reflection maps its column onto -sign(diagonal) times its norm), but
+    computed in one fixed order of IEEE operations, so that they are the same on every CPU (LAPACK's last bits
+    depend on the OpenBLAS kernel the CPU selects). Gram-Schmidt gives the directions; the signs follow from the
+    first reflection H1 = I - 2 u u^T / (u^T u), u = a1 - beta1 e1."""
+    a1 = [float(x) for x in g[:, 0]]
+    a2 = [float(x) for x in g[:, 1]]
+    n1 = math.sqrt(_dot3(a1, a1))
+    if a1[1] == 0.0 and a1[2] == 0.0:             # nothing to reflect: LAPACK leaves the column (H1 = I)
+        beta1, h2 = a1[0], a2
+    else:
+        beta1 = -n1 if a1[0] >= 0.0 else n1
+        u = [a1[0] - beta1, a1[1], a1[2]]
+        f = 2.0 * _dot3(u, a2) / _dot3(u, u)
+        h2 = [a2[i] - f * u[i] for i in range(3)]   # H1 a2: its rows 1, 2 are what the second reflection sees
+    q1 = [x / beta1 for x in a1]
+    r12 = _dot3(q1, a2)
+    w = [a2[i] - r12 * q1[i] for i in range(3)]
+    n2 = math.sqrt(_dot3(w, w))
+    beta2 = h2[1] if h2[2] == 0.0 else (-n2 if h2[1] >= 0.0 else n2)
+    return np.array(q1), np.array([x / beta2 for x in w])
+
+
+@functools.cache
+def _loop() -> tuple[np.ndarray, np.ndarray]:
+    """sin and cos of the phases of a random path's loop that are checked (129 points), as columns; computed on
+    first use, so that importing the package compiles nothing."""
+    s = np.linspace(0.0, 2.0 * math.pi, 129)
+    out = pm.sin_array(s)[:, None], pm.cos_array(s)[:, None]
+    for a in out:
+        a.setflags(write=False)
+    return out
+
+
 def random_path(rng: np.random.Generator, model: ArmModel, duration: float = 7.0, max_tries: int = 1000,
                 ) -> PathTask:
     """An ellipse of random centre, size, orientation and speed whose whole loop stays in the workspace with a
     margin: 0.05 m inside the outer reach (so q3 stays away from the stretched-out singularity), 0.08 m outside
-    the inner reach, 0.1 m from the joint-1 axis, and within 120 degrees of the centre's azimuth."""
+    the inner reach, 0.1 m from the joint-1 axis, and within 120 degrees of the centre's azimuth.
+
+    Only the generator's draws and IEEE arithmetic decide it (:mod:`uwmanip_gym.portable`, no LAPACK and no numpy
+    ufunc with CPU-specific loops), so a seed gives the same path to the last bit on every machine."""
     check_int("max_tries", max_tries, 1, 10 ** 6)
     d1, L2, L3 = model.params.lengths
     outer = L2 + L3 - 0.05
     inner = abs(L2 - L3) + 0.08
-    s = np.linspace(0.0, 2.0 * math.pi, 129)
+    loop_sin, loop_cos = _loop()
     for _ in range(max_tries):
         az = rng.uniform(-math.pi, math.pi)
         rad = rng.uniform(0.25, 0.5)
-        center = np.array([rad * math.cos(az), rad * math.sin(az), d1 + rng.uniform(-0.25, 0.25)])
-        basis, _ = np.linalg.qr(rng.normal(size=(3, 3)))
-        a_sin = basis[:, 0] * rng.uniform(0.05, 0.2)
-        a_cos = basis[:, 1] * rng.uniform(0.05, 0.2)
-        pts = center + np.sin(s)[:, None] * a_sin + np.cos(s)[:, None] * a_cos
-        dist = np.linalg.norm(pts - np.array([0.0, 0.0, d1]), axis=1)
-        horiz = np.hypot(pts[:, 0], pts[:, 1])
-        dev = np.abs(np.angle(np.exp(1j * (np.arctan2(pts[:, 1], pts[:, 0]) - az))))
-        if dist.max() < outer and dist.min() > inner and horiz.min() > 0.1 and dev.max() < 2 * math.pi / 3:
+        cos_az, sin_az = pm.cos(az), pm.sin(az)
+        center = np.array([rad * cos_az, rad * sin_az, d1 + rng.uniform(-0.25, 0.25)])
+        q1, q2 = _householder_pair(rng.normal(size=(3, 3)))
+        a_sin = q1 * rng.uniform(0.05, 0.2)
+        a_cos = q2 * rng.uniform(0.05, 0.2)
+        pts = center + loop_sin * a_sin + loop_cos * a_cos
+        x, y, h = pts[:, 0], pts[:, 1], pts[:, 2] - d1
+        dist = np.sqrt(x * x + y * y + h * h)
+        horiz = np.sqrt(x * x + y * y)
+        # within 120 degrees of the centre's azimuth: cos(deviation) = (x cos az + y sin az) / horiz > -1/2
+        ahead = x * cos_az + y * sin_az > -0.5 * horiz
+        if dist.max() < outer and dist.min() > inner and horiz.min() > 0.1 and ahead.all():
             return PathTask(center=tuple(center), axis_sin=tuple(a_sin), axis_cos=tuple(a_cos),
                             omega=float(rng.uniform(0.1, 1.0)), phase=float(rng.uniform(0, 2 * math.pi)),
                             duration=duration)

@@ -22,6 +22,8 @@ import math
 
 import numpy as np
 
+from uwmanip_gym import portable as pm
+
 __all__ = ["BAND", "jonswap", "orbital_amplitudes", "wave_components", "wave_kinematics"]
 
 BAND = (0.5, 3.0)           # frequency band of the components, in multiples of the peak frequency
@@ -33,10 +35,17 @@ def jonswap(omega, hs: float, tp: float, gamma: float = 3.3) -> np.ndarray:
     the normalising factor 1 - 0.287 ln gamma; sigma = 0.07 below the peak, 0.09 above)."""
     omega = np.asarray(omega, dtype=float)
     wp = 2.0 * math.pi / tp
-    pm = 5.0 / 16.0 * hs ** 2 * wp ** 4 * omega ** -5.0 * np.exp(-1.25 * (omega / wp) ** -4.0)
+    # powers as products and exp/log from uwmanip_gym.portable: the same bits on every CPU (numpy's power and exp
+    # loops differ by CPU in their last bits)
+    ratio = wp / omega
+    ratio4 = (ratio * ratio) * (ratio * ratio)
+    wp2 = wp * wp
+    pierson_moskowitz = 5.0 / 16.0 * (hs * hs) * (wp2 * wp2) / (omega * (omega * omega) * (omega * omega)) \
+        * pm.exp_array(-1.25 * ratio4)
     sigma = np.where(omega <= wp, 0.07, 0.09)
-    peak = gamma ** np.exp(-0.5 * ((omega - wp) / (sigma * wp)) ** 2)
-    return (1.0 - 0.287 * math.log(gamma)) * pm * peak
+    x = (omega - wp) / (sigma * wp)
+    peak = pm.exp_array(pm.log(gamma) * pm.exp_array(-0.5 * (x * x)))
+    return (1.0 - 0.287 * pm.log(gamma)) * pierson_moskowitz * peak
 
 
 def wave_components(hs: float, tp: float, gamma: float, n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -46,9 +55,9 @@ def wave_components(hs: float, tp: float, gamma: float, n: int) -> tuple[np.ndar
     d_omega = (BAND[1] - BAND[0]) * wp / n
     omega = wp * BAND[0] + d_omega * (np.arange(n) + 0.5)
     amplitude = np.sqrt(2.0 * jonswap(omega, hs, tp, gamma) * d_omega)
-    total = float(np.sum(amplitude ** 2) / 2.0)
+    total = math.fsum(amplitude * amplitude) / 2.0          # correctly rounded: no order of summation to differ
     if total > 0.0:
-        amplitude *= math.sqrt(hs ** 2 / 16.0 / total)
+        amplitude *= math.sqrt(hs * hs / 16.0 / total)
     return omega, amplitude
 
 
@@ -56,8 +65,8 @@ def orbital_amplitudes(omega, amplitude, depth: float, gravity: float) -> tuple[
     """Orbital velocity a omega e^(k z) [m/s] and acceleration a omega^2 e^(k z) [m/s^2] amplitudes of each
     component at depth ``depth`` below the mean surface (z = -depth), deep water k = omega^2 / g."""
     omega = np.asarray(omega, dtype=float)
-    decay = np.exp(-omega ** 2 / gravity * depth)
-    return amplitude * omega * decay, amplitude * omega ** 2 * decay
+    decay = pm.exp_array(-(omega * omega) / gravity * depth)
+    return amplitude * omega * decay, amplitude * (omega * omega) * decay
 
 
 def wave_kinematics(t, omega, amplitude, phase, heading: float, depth: float, gravity: float,
