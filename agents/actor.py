@@ -26,6 +26,8 @@ from pathlib import Path
 import numpy as np
 from numba import njit
 
+from uwmanip_gym import portable as pm
+
 __all__ = ["ACTIVATIONS", "ACTOR_FILE", "MLPActor", "file_sha256"]
 
 ACTOR_FILE = "actor.npz"
@@ -64,10 +66,11 @@ except RuntimeError:                    # no writable cache folder at all: compi
 
 
 def _activate(z: np.ndarray, kind: str) -> np.ndarray:
-    """The activation in place (numpy's element-wise tanh gives each element the same result wherever it sits
-    in the array)."""
+    """The activation in place: tanh from :mod:`uwmanip_gym.portable`, which gives each element the same bits on
+    every CPU and wherever it sits in the array (numpy's tanh has AVX2 and AVX-512 loops that round differently,
+    and a SIMD loop's tail is computed apart from its body)."""
     if kind == "tanh":
-        np.tanh(z, out=z)
+        z[...] = pm.tanh_array(z)
     elif kind == "relu":
         np.maximum(z, 0.0, out=z)
     return z
@@ -110,9 +113,14 @@ class MLPActor:
             if not (np.all(np.isfinite(W)) and np.all(np.isfinite(b))):
                 raise ValueError("an actor's weights must be finite")
             sizes.append(W.shape[0])
-        if self.obs_low.shape != (sizes[0],) or self.action_low.shape != (sizes[-1],):
+        if self.obs_low.shape != (sizes[0],) or self.action_low.shape != (sizes[-1],) \
+                or self.obs_high.shape != self.obs_low.shape or self.action_high.shape != self.action_low.shape:
             raise ValueError(f"spaces {self.obs_low.shape} -> {self.action_low.shape} do not fit a network "
                              f"{sizes[0]} -> {sizes[-1]}")
+        # the action is clipped to (or, squashed, mapped onto) these bounds: infinite or reversed ones give NaN
+        if not (np.all(np.isfinite(self.action_low)) and np.all(np.isfinite(self.action_high))
+                and np.all(self.action_low < self.action_high)):
+            raise ValueError("an actor's action bounds must be finite with low < high")
         # the kernel's layout: W transposed to (in, out), row-major
         object.__setattr__(self, "_kernel_layers", tuple((np.ascontiguousarray(W.T, dtype=np.float64),
                                                            np.ascontiguousarray(b, dtype=np.float64))
@@ -155,23 +163,30 @@ class MLPActor:
 
     @classmethod
     def load(cls, path: str | Path) -> "MLPActor":
-        """The actor in an actor.npz; ValueError saying why if it is not a readable one of this format."""
+        """The actor in an actor.npz (read without pickles); ValueError saying why if it is not a readable one of
+        this format, each array checked for its kind and shape."""
         try:
             with np.load(path, allow_pickle=False) as z:
                 arrays = {k: z[k] for k in z.files}
         except (OSError, EOFError, ValueError, zipfile.BadZipFile) as err:
             raise ValueError(f"{path} is not a readable actor file: {err}") from err
-        if "format" not in arrays or int(arrays["format"]) != FORMAT:
-            raise ValueError(f"{path} is not a readable actor file: not of format {FORMAT}")
         try:
-            n = len(arrays["activations"])
-            return cls(layers=tuple((arrays[f"W{i}"].astype(np.float64), arrays[f"b{i}"].astype(np.float64))
+            if _scalar(arrays, "format", np.integer) != FORMAT:
+                raise ValueError(f"not of format {FORMAT}")
+            activations = _array(arrays, "activations", np.str_, ndim=1)
+            n = len(activations)
+            return cls(layers=tuple((_array(arrays, f"W{i}", np.floating, ndim=2).astype(np.float64),
+                                     _array(arrays, f"b{i}", np.floating, ndim=1).astype(np.float64))
                                     for i in range(n)),
-                       activations=tuple(str(a) for a in arrays["activations"]), squash=bool(arrays["squash"]),
-                       obs_low=arrays["obs_low"], obs_high=arrays["obs_high"], action_low=arrays["action_low"],
-                       action_high=arrays["action_high"], source_sha256=str(arrays["source_sha256"]))
-        except KeyError as err:
-            raise ValueError(f"{path} is not a readable actor file: no array {err}") from err
+                       activations=tuple(str(a) for a in activations),
+                       squash=bool(_scalar(arrays, "squash", np.bool_)),
+                       obs_low=_array(arrays, "obs_low", np.floating, ndim=1),
+                       obs_high=_array(arrays, "obs_high", np.floating, ndim=1),
+                       action_low=_array(arrays, "action_low", np.floating, ndim=1),
+                       action_high=_array(arrays, "action_high", np.floating, ndim=1),
+                       source_sha256=str(_scalar(arrays, "source_sha256", np.str_)))
+        except ValueError as err:
+            raise ValueError(f"{path} is not a readable actor file: {err}") from None
 
     # ---- from an SB3 policy -----------------------------------------------------------------------------------
     @classmethod
@@ -193,7 +208,8 @@ class MLPActor:
 
         space, act_space = policy.observation_space, policy.action_space
         if getattr(space, "shape", None) is None or len(space.shape) != 1 or not hasattr(act_space, "low") \
-                or len(act_space.shape) != 1:
+                or len(act_space.shape) != 1 or not np.all(np.isfinite(act_space.low)) \
+                or not np.all(np.isfinite(act_space.high)):
             raise _Unsupported
         if isinstance(policy, ActorCriticPolicy):
             extractor = policy.pi_features_extractor
@@ -233,6 +249,20 @@ class MLPActor:
                                                                          net.action_space.high)
         ours = self(x)
         return ours.shape == ref.shape and bool(np.max(np.abs(ours - ref)) <= _AGREEMENT)
+
+
+def _array(arrays: dict, name: str, kind, ndim: int) -> np.ndarray:
+    """arrays[name] if it is an array of that kind (np.floating, np.str_, ...) and number of dimensions."""
+    if name not in arrays:
+        raise ValueError(f"no array {name!r}")
+    a = arrays[name]
+    if a.ndim != ndim or not np.issubdtype(a.dtype, kind):
+        raise ValueError(f"array {name!r} must be {ndim}-D of {kind.__name__}, got {a.dtype} of shape {a.shape}")
+    return a
+
+
+def _scalar(arrays: dict, name: str, kind):
+    return _array(arrays, name, kind, ndim=0)[()]
 
 
 def _compact(x: np.ndarray) -> np.ndarray:

@@ -47,6 +47,7 @@ def compare(args: argparse.Namespace) -> int:
     from agents.figures import FigureError, FigureWorkers, figure_episodes
     from agents.pretrained import MissingAgentError
 
+    args.tasks = list(dict.fromkeys(args.tasks))   # a task named twice runs once (as a policy named twice)
     env_ids = [TASK_IDS[t] for t in args.tasks]
     try:                                           # every check before anything runs, forks or is created
         comparison_policies(env_ids, args.policies, not args.no_agents)
@@ -97,7 +98,7 @@ def train_command(args: argparse.Namespace) -> int:
     import json
     import shlex
 
-    from agents.runs import best_evaluation
+    from agents.runs import CheckpointError, best_evaluation
     from agents.train import TrainingInterrupted, check_export, export_policy, plan_run, train
 
     command = "uwmanip " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if args.command_line is None \
@@ -122,6 +123,9 @@ def train_command(args: argparse.Namespace) -> int:
     except TrainingInterrupted as exc:
         print(f"uwmanip train: {exc}", file=sys.stderr)
         return 130
+    except CheckpointError as exc:                 # a checkpoint that does not fit the run's model, found on loading
+        print(f"uwmanip train: {exc}", file=sys.stderr)
+        return 2
     meta = json.loads((run / "run.json").read_text())
     best = best_evaluation(meta["eval_history"])
     what = "training return" if "train_return" in best and best["train_return"] != best["return"] else "return"
@@ -152,7 +156,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "with 95%% confidence intervals and the paper's claims checked by paired differences, and "
                     "write CSV/JSON, a Markdown report and figures in the style of the paper's Figs. 3-9.")
     c.add_argument("--tasks", nargs="+", choices=list(TASK_IDS), default=list(TASK_IDS),
-                   help="tasks to run: position (Table III), track (Table IV) (default: both)")
+                   help="tasks to run, each once: position (Table III), track (Table IV) (default: both)")
     c.add_argument("--disturbance", choices=sorted(PROFILES), default="paper",
                    help="disturbance profile (default: paper; 'none' is the ideal condition of the tuning)")
     c.add_argument("--seeds", type=int, default=30, help="number of seeds, i.e. episodes per policy and task "
@@ -223,7 +227,10 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("spec", help="the sweep spec (YAML; e.g. sweeps/quick.yml)")
     w.add_argument("--address", default=None,
                    help="a Ray cluster to run on: auto, ray://HOST:10001 or HOST:PORT (default: start Ray here)")
-    w.add_argument("--out", default=None, help="output folder (default: results/sweeps/<name>)")
+    w.add_argument("--connect-timeout", type=float, default=10.0, metavar="SECONDS",
+                   help="with --address, give up when the cluster has not answered after this long (default: 10)")
+    w.add_argument("--out", default=None,
+                   help="output folder (default: results/sweeps/<name>); a new sweep needs a new or empty one")
     w.add_argument("--resume", action="store_true",
                    help="continue the interrupted sweep in --out (same spec): finished trials are not rerun")
     w.add_argument("--retry-failed", action="store_true", help="with --resume, run the failed trials again")
@@ -231,7 +238,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="at most K trials at once (default: as many as the CPUs allow)")
     w.add_argument("--storage", default=None,
                    help="where Tune keeps its state and the trials' folders (default: --out); on a cluster "
-                        "without a shared file system, a URI every node can write, e.g. s3://bucket/sweeps")
+                        "without a shared file system, a URI every node can write, e.g. s3://bucket/sweeps; "
+                        "--resume keeps the sweep's own")
     w.add_argument("--verbose", type=int, choices=(0, 1, 2), default=1, help="Tune's output (default: 1)")
     w.add_argument("--no-figures", action="store_true", help="skip the figures")
     w.set_defaults(func=sweep_command)
@@ -245,9 +253,11 @@ def sweep_command(args: argparse.Namespace) -> int:
     try:
         result = run_sweep(args.spec, out=args.out, address=args.address, resume=args.resume,
                            max_concurrent=args.max_concurrent, retry_failed=args.retry_failed,
-                           storage=args.storage, verbose=args.verbose, figures=not args.no_figures)
+                           storage=args.storage, verbose=args.verbose, figures=not args.no_figures,
+                           connect_timeout=args.connect_timeout)
     except (SpecError, SweepError) as exc:
-        print(f"uwmanip sweep: {exc}", file=sys.stderr)
+        text = str(exc)                            # one short message, whatever value it quotes
+        print(f"uwmanip sweep: {text if len(text) <= 2000 else text[:2000] + '...'}", file=sys.stderr)
         return 2
     print(describe(result))
     return 130 if result.interrupted else (1 if result.failed else 0)

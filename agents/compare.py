@@ -12,6 +12,7 @@ by worker processes, agents/figures.py) and the printout.
 
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -90,7 +91,8 @@ def run_comparison(tasks: Sequence[str] = ("position", "track"), policies: Itera
     """Run the comparison and return its :class:`uwmanip_gym.evaluation.Evaluation`.
 
     Args:
-        tasks: "position" (Table III) and/or "track" (Table IV), in the order they run.
+        tasks: "position" (Table III) and/or "track" (Table IV), in the order they run (each once, however
+            often it is named).
         policies: the names to compare (:func:`comparison_policies`); None for the defaults.
         seeds: the episodes of every policy and task.
         disturbance: a profile name (``uwmanip_gym.PROFILES``) or a DisturbanceConfig.
@@ -105,7 +107,7 @@ def run_comparison(tasks: Sequence[str] = ("position", "track"), policies: Itera
     unknown = [t for t in tasks if t not in TASK_IDS]
     if unknown or not tasks:
         raise ValueError(f"tasks must be some of {list(TASK_IDS)}, got {list(tasks)}")
-    env_ids = [TASK_IDS[t] for t in tasks]
+    env_ids = [TASK_IDS[t] for t in dict.fromkeys(tasks)]   # a task named twice runs once, as a policy does
     per_env = comparison_policies(env_ids, policies, with_agents)
     seeds = list(seeds)
     episodes: list = []
@@ -135,30 +137,47 @@ def write_comparison(ev, out: str | Path, disturbance: str | Any, wall_time_s: f
     """Write the comparison's files into ``out`` (created if needed) and return the paper's claims checked.
     ``disturbance`` is what the episodes ran under (the report and results.json state it).
 
-    Files: report.md (the table and the claims), summary.csv, episodes.csv, paired.csv (against TSMC+DOB),
-    results.json (all of it with the settings), and ``figures`` (file name -> PNG bytes), each written
-    atomically.
+    Files: report.md (the table, the claims and the figures), summary.csv, episodes.csv, paired.csv (against
+    TSMC+DOB), results.json (all of it with the settings, and the figures written with their SHA-256), and
+    ``figures`` (file name -> PNG bytes), each written atomically. The figures an earlier comparison recorded
+    in ``out``'s results.json that this one does not write (``--no-figures``, a task left out) are removed,
+    if they still hold what it wrote; no other file is.
+
+    Raises:
+        ValueError: a figure's name is not a plain ``.png`` file name.
     """
     from baselines.claims import paper_claims
+    from agents.written_files import is_figure_name, recorded_files, remove_unchanged
     from uwmanip_gym.atomic import atomic_open, atomic_write_csv, atomic_write_text
 
+    figures = dict(sorted((figures or {}).items()))   # in name order: the files say the same whatever came first
+    bad = [name for name in figures if not is_figure_name(name)]
+    if bad:
+        raise ValueError(f"figure names must be plain .png file names (no folder), got {bad}")
     out = Path(out)
     seeds = sorted({e.seed for e in ev.episodes})
     paired = paired_differences(ev)
     claims = paper_claims(ev)
     out.mkdir(parents=True, exist_ok=True)
+    earlier = recorded_files(out / "results.json")   # read before results.json is replaced
+    written = {}
+    for name, png in figures.items():
+        with atomic_open(out / name, "wb") as f:
+            f.write(png)
+        written[name] = hashlib.sha256(png).hexdigest()
+    remove_unchanged(out, {name: digest for name, digest in earlier.items() if name not in written})
     ev.to_csv(out / "episodes.csv")
     atomic_write_csv(out / "summary.csv", ev.summary())
     atomic_write_csv(out / "paired.csv", paired)
     settings = {"disturbance": disturbance if isinstance(disturbance, str) else repr(disturbance), "seeds": seeds,
                 "tasks": ev.env_ids, "policies": ev.policies, "wall_time_s": wall_time_s}
-    ev.to_json(out / "results.json", settings=settings, paired=paired, claims=claims)
+    ev.to_json(out / "results.json", settings=settings, paired=paired, claims=claims, figures=written)
     lines = [f"# uwmanip compare: disturbance {settings['disturbance']!r}, seeds {seeds[0]}..{seeds[-1]} "
              f"({len(seeds)} episodes per policy and task)", "", "Mean ± 95% confidence interval over the seeds.",
              "", ev.table(), "", "## The paper's claims", "", "| claim | verdict | evidence |", "|---|---|---|"]
     lines += [f"| {c['claim']} | {c['verdict']} | {c['evidence']} |" for c in claims]
+    if written:
+        lines += ["", "## Figures", "", *(f"![{name}]({name})" for name in written)]
     atomic_write_text(out / "report.md", "\n".join(lines) + "\n")
-    for name, png in (figures or {}).items():
-        with atomic_open(out / name, "wb") as f:
-            f.write(png)
     return claims
+

@@ -8,6 +8,7 @@ Keys that are not fields of the algorithm's dataclass are an error, never silent
 from __future__ import annotations
 
 import dataclasses
+import math
 import typing
 from dataclasses import dataclass, fields
 from pathlib import Path
@@ -15,7 +16,8 @@ from typing import Any
 
 import yaml
 
-__all__ = ["CONFIG_TYPES", "HYPERPARAMS_DIR", "PPOConfig", "SACConfig", "TD3Config", "TrainConfig", "load_config"]
+__all__ = ["CONFIG_TYPES", "HYPERPARAMS_DIR", "PPOConfig", "SACConfig", "TD3Config", "TrainConfig", "check_values",
+           "load_config"]
 
 HYPERPARAMS_DIR = Path(__file__).parent / "hyperparams"
 RESIDUAL_WRAPPER = "agents.residual.ResidualWrapper"
@@ -274,6 +276,115 @@ def _coerce(value: Any, annotation: Any, key: str) -> Any:
     return value
 
 
+# ---- value checks: nonsense (n_envs: -1, gamma: 2) is refused when the file is read, not deep inside SB3 -----------
+def _integer(minimum: int, also: tuple[int, ...] = ()):
+    def check(value: Any) -> str | None:
+        ok = isinstance(value, int) and not isinstance(value, bool) and (value >= minimum or value in also)
+        return None if ok else f"an integer >= {minimum}" + "".join(f" or {a}" for a in also)
+    return check
+
+
+def _number(low: float, high: float = math.inf, low_open: bool = True, high_open: bool = False):
+    def check(value: Any) -> str | None:
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) \
+            and (low < value if low_open else low <= value) and (value < high if high_open else value <= high)
+        return None if ok else (f"a number in {'(' if low_open else '['}{low}, {high}{')' if high_open else ']'}"
+                                if high != math.inf else f"a number {'>' if low_open else '>='} {low}")
+    return check
+
+
+def _flag(value: Any) -> str | None:
+    return None if isinstance(value, bool) else "true or false"
+
+
+def _sac_ent_coef(value: Any) -> str | None:
+    """SAC's ent_coef: a number >= 0, "auto", or "auto_<initial value > 0>"."""
+    if isinstance(value, str) and value.startswith("auto"):
+        rest = value[len("auto"):]
+        try:
+            if rest == "" or (rest.startswith("_") and float(rest[1:]) > 0):
+                return None
+        except ValueError:
+            pass
+    elif _number(0.0, low_open=False)(value) is None:
+        return None
+    return 'a number >= 0, "auto" or "auto_<initial value>"'
+
+
+def _target_entropy(value: Any) -> str | None:
+    return None if value == "auto" or _number(-math.inf)(value) is None else 'a number or "auto"'
+
+
+_RULES: dict[str, Any] = {
+    "n_timesteps": _integer(1), "n_envs": _integer(1), "learning_rate": _number(0.0),
+    "gamma": _number(0.0, 1.0), "batch_size": _integer(1),
+    # on-policy
+    "n_steps": _integer(1), "n_epochs": _integer(1), "gae_lambda": _number(0.0, 1.0, low_open=False),
+    "clip_range": _number(0.0), "ent_coef": _number(0.0, low_open=False), "vf_coef": _number(0.0, low_open=False),
+    "max_grad_norm": _number(0.0), "use_sde": _flag, "sde_sample_freq": _integer(-1),
+    # off-policy
+    "buffer_size": _integer(1), "learning_starts": _integer(0), "tau": _number(0.0, 1.0), "train_freq": _integer(1),
+    "gradient_steps": _integer(1, also=(-1,)), "target_entropy": _target_entropy,
+    "policy_delay": _integer(1), "target_policy_noise": _number(0.0, low_open=False),
+    "target_noise_clip": _number(0.0, low_open=False), "noise_std": _number(0.0, low_open=False),
+}
+_POLICIES = ("MlpPolicy",)                  # what agents/actor.py and agents/model_file.py load
+_NORMALIZE_KEYS = ("norm_obs", "norm_reward", "clip_obs", "clip_reward", "gamma", "epsilon")
+
+
+def check_values(config: TrainConfig) -> None:
+    """Every hyperparameter of config is a value its algorithm can train with; ValueError naming the first that
+    is not (the field, what it must be, what it is)."""
+    rules = dict(_RULES)
+    if isinstance(config, PPOConfig):
+        rules["batch_size"] = _integer(2)                   # PPO normalises advantages over a mini-batch
+    if isinstance(config, SACConfig):
+        rules["ent_coef"] = _sac_ent_coef
+    for f in fields(config):
+        value = getattr(config, f.name)
+        what = rules[f.name](value) if f.name in rules else None
+        if what is not None:
+            raise ValueError(f"{f.name} must be {what}, got {value!r}")
+    if config.policy not in _POLICIES:
+        raise ValueError(f"policy must be one of {list(_POLICIES)} (the networks uwmanip's agents load), got "
+                         f"{config.policy!r}")
+    if isinstance(config, TD3Config) and config.noise_type not in (None, "normal"):
+        raise ValueError(f"noise_type must be null or 'normal', got {config.noise_type!r}")
+    if isinstance(config, PPOConfig) and config.n_steps * config.n_envs < 2:
+        raise ValueError(f"n_steps x n_envs must be at least 2 (PPO's rollout), got {config.n_steps} x {config.n_envs}")
+    if not isinstance(config.normalize, (bool, str)):
+        raise ValueError(f"normalize must be true, false or an rl-zoo3 dict(...) string, got {config.normalize!r}")
+    if config.policy_kwargs is not None and not isinstance(config.policy_kwargs, str):
+        raise ValueError(f"policy_kwargs must be an rl-zoo3 dict(...) string, got {config.policy_kwargs!r}")
+    normalize = config.normalize_kwargs() or {}
+    unknown = sorted(set(normalize) - set(_NORMALIZE_KEYS))
+    if unknown:
+        raise ValueError(f"normalize: unknown keys {unknown}; known: {list(_NORMALIZE_KEYS)}")
+    for key in ("norm_obs", "norm_reward"):
+        if key in normalize and _flag(normalize[key]) is not None:
+            raise ValueError(f"normalize: {key} must be True or False, got {normalize[key]!r}")
+    for key, rule in (("clip_obs", _number(0.0)), ("clip_reward", _number(0.0)), ("gamma", _number(0.0, 1.0)),
+                      ("epsilon", _number(0.0))):
+        if key in normalize and rule(normalize[key]) is not None:
+            raise ValueError(f"normalize: {key} must be {rule(normalize[key])}, got {normalize[key]!r}")
+    _check_policy_kwargs(config.parsed_policy_kwargs())
+
+
+def _check_policy_kwargs(kwargs: dict[str, Any]) -> None:
+    """net_arch (a list of layer sizes, or a dict of them per network) and log_std_init, the keys the shipped
+    configs use; other keys are SB3's to check."""
+    def sizes(value: Any) -> bool:
+        return isinstance(value, list) and all(isinstance(n, int) and not isinstance(n, bool) and n >= 1
+                                               for n in value)
+
+    arch = kwargs.get("net_arch")
+    if arch is not None and not (sizes(arch) or (isinstance(arch, dict) and all(sizes(v) for v in arch.values()))):
+        raise ValueError(f"policy_kwargs: net_arch must be a list of layer sizes >= 1 (or dict(pi=[...], vf=[...])), "
+                         f"got {arch!r}")
+    if "log_std_init" in kwargs and _number(-math.inf)(kwargs["log_std_init"]) is not None:
+        raise ValueError(f"policy_kwargs: log_std_init must be a number, got {kwargs['log_std_init']!r}")
+
+
 def load_config(algo: str, env_id: str, path: str | Path | None = None) -> TrainConfig:
     """The hyperparameters of ``algo`` for ``env_id`` from ``path`` (default ``hyperparams/<algo>.yml``).
 
@@ -286,9 +397,16 @@ def load_config(algo: str, env_id: str, path: str | Path | None = None) -> Train
     if not path.is_file():
         raise ValueError(f"no hyperparameter file {path}; the shipped ones are "
                          f"{sorted(p.name for p in HYPERPARAMS_DIR.glob('*.yml'))}")
-    data = yaml.safe_load(path.read_text()) or {}
+    try:
+        data = yaml.safe_load(path.read_text()) or {}
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
+        raise ValueError(f"{path} is not readable YAML: {exc}") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"{path} must map env ids to hyperparameters, got {type(data).__name__}")
     if env_id not in data:
-        raise ValueError(f"{path} has no hyperparameters for {env_id!r}; it has {sorted(data)}")
+        raise ValueError(f"{path} has no hyperparameters for {env_id!r}; it has {sorted(map(str, data))}")
+    if not isinstance(data[env_id], dict):
+        raise ValueError(f"{path} [{env_id}] must be a mapping of hyperparameters, got {data[env_id]!r}")
     entry = dict(data[env_id])
     cls = CONFIG_TYPES[algo]
     hints = typing.get_type_hints(cls)
@@ -300,6 +418,10 @@ def load_config(algo: str, env_id: str, path: str | Path | None = None) -> Train
     if "n_timesteps" not in entry:
         raise ValueError(f"{path} [{env_id}]: n_timesteps is required")
     config = cls(**{k: _coerce(v, hints[k], k) for k, v in entry.items()})
+    try:
+        check_values(config)
+    except ValueError as exc:
+        raise ValueError(f"{path} [{env_id}]: {exc}") from None
     try:                                   # the wrappers' arguments are checked now, not when training starts
         config.feature_map()
         config.training_reward()

@@ -94,6 +94,9 @@ def export_policy(src: str | Path, name: str, meta: dict[str, Any], overwrite: b
     src = Path(src)
     if not (src / "policy.json").is_file() or not (src / "model.zip").is_file():
         raise ValueError(f"{src} is not a policy folder (no policy.json and model.zip)")
+    from agents.policy import read_meta
+
+    read_meta(src)                                 # never ship an agent whose policy.json would not load
     tmp = Path(tempfile.mkdtemp(dir=dst.parent, prefix=f".{name}.export-"))
     try:
         for f in EXPORT_FILES:

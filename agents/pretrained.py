@@ -2,7 +2,9 @@
 
 Each folder of ``agents/pretrained/`` holds one agent (``model.zip``, its network's weights as arrays in
 ``actor.npz`` for acting without torch (agents/actor.py), the observation statistics and ``policy.json`` with the
-env id, the algorithm name, the exact training command and its wall time).
+env id, the algorithm name, the exact training command and its wall time). Loading one unpickles nothing: it acts
+from actor.npz, obs_rms.npz and policy.json (and model.zip, when torch is needed, is read through
+agents/model_file.py, which never runs the pickles SB3 stores in it).
 ``SHIPPED_AGENTS`` is the manifest of the agents the package ships: ``PRETRAINED`` always lists them by
 ``(env_id, algo)`` (a residual agent's algo name contains "residual"), and reading an entry whose files are
 missing (a broken installation) raises :class:`MissingAgentError` instead of leaving the agent out. Folders of
@@ -55,11 +57,25 @@ def _check_folder(folder: Path, key: tuple[str, str]) -> Path:
             f"shipped agent {key} is missing its {what} in {folder}: the installation is incomplete; reinstall "
             f"uwmanip-gym (pip install --force-reinstall 'uwmanip-gym[rl]' or the wheel it came from), or in a "
             f"source checkout restore agents/pretrained/ (git checkout -- agents/pretrained)")
-    meta = json.loads((folder / "policy.json").read_text())
+    meta = _read_key(folder / "policy.json")
+    if meta is None:
+        raise MissingAgentError(f"shipped agent {key}: {folder / 'policy.json'} is damaged (not a JSON object with "
+                                f"env_id and name): restore agents/pretrained/ or reinstall")
     if (meta.get("env_id"), meta.get("name")) != key:
         raise MissingAgentError(f"{folder / 'policy.json'} describes agent {(meta.get('env_id'), meta.get('name'))},"
                                 f" but the package ships {key} in that folder: restore agents/pretrained/ or reinstall")
     return folder
+
+
+def _read_key(meta_file: Path) -> dict | None:
+    """An agent's policy.json if it is a JSON object naming its key (env_id and name as strings), else None."""
+    try:
+        meta = json.loads(meta_file.read_text())
+    except (OSError, UnicodeDecodeError, ValueError, RecursionError):
+        return None
+    if not isinstance(meta, dict) or not all(isinstance(meta.get(k), str) for k in ("env_id", "name")):
+        return None
+    return meta
 
 
 class PretrainedAgents(Mapping):
@@ -74,7 +90,11 @@ class PretrainedAgents(Mapping):
         for meta_file in sorted(self.root.glob("*/policy.json")):
             if meta_file.parent.name in shipped:
                 continue
-            meta = json.loads(meta_file.read_text())
+            meta = _read_key(meta_file)
+            if meta is None:
+                warnings.warn(f"agent folder {meta_file.parent} is ignored: its policy.json is not a JSON object "
+                              f"with the strings env_id and name", RuntimeWarning, stacklevel=2)
+                continue
             key = (meta["env_id"], meta["name"])
             if key in self._folders:
                 warnings.warn(f"agent folder {meta_file.parent} is ignored: {key} is already "

@@ -10,8 +10,9 @@ concurrent runs never share one). It holds
 * ``best/`` (the best mean return on the validation seeds) and ``final/``, each a self-contained
   :class:`~agents.policy.AgentPolicy` folder (``model.zip``, ``obs_rms.npz``, ``policy.json``);
 * ``checkpoint/``: the full SB3 model (its optimiser state included), the VecNormalize statistics
-  (``vecnormalize.pkl``) and, for SAC and TD3, the replay buffer (``replay_buffer.pkl``): what ``--resume``
-  continues from;
+  (``vecnormalize.npz``) and, for SAC and TD3, the replay buffer (``replay_buffer.npz``): what ``--resume``
+  continues from. Resuming reads none of them as a pickle (agents/runs.py): the model is built from the run's
+  config.yml as at the start and takes the checkpoint's weights, optimiser states and counters;
 * ``config.yml`` (the resolved hyperparameters) and ``run.json``: ``status`` (running, completed, interrupted,
   failed), the command, the step counts, the evaluation history, the best return and the wall time, with one
   entry per segment (the first run and each resume) in ``segments``.
@@ -65,8 +66,9 @@ from agents.rewards import TrainingRewardVecEnv
 from agents.policy import ALGORITHMS, AgentPolicy, algorithm
 from agents.observer_input import ObserverInput
 from agents.vec_wrappers import ErrorFeatures, LowPassActionVecEnv, ResidualVecEnv
-from agents.runs import (CHECKPOINT, RUN_FILE, make_run_dir, save_checkpoint, save_policy_dir,
-                         swap_dir, write_meta)
+from agents.runs import (CHECKPOINT, REPLAY_BUFFER_FILE, RUN_FILE, VECNORMALIZE_FILE, CheckpointError,
+                         check_checkpoint, load_replay_buffer, load_vec_normalize, make_run_dir, save_checkpoint,
+                         save_policy_dir, swap_dir, write_meta)
 from agents.vec_env import make_sb3_vec_env
 from baselines import CONTROLLERS
 from uwmanip_gym import ENV_IDS
@@ -283,10 +285,13 @@ def _plan_resume(run: Path, algo, env_id, timesteps, seed, residual, hyperparams
         prev = json.loads(meta_file.read_text())
     except (OSError, ValueError) as exc:
         raise ValueError(f"resume {str(run)!r}: cannot read {meta_file}: {exc}") from None
+    if not isinstance(prev, dict):
+        raise ValueError(f"resume {str(run)!r}: {meta_file} is not a run's record (a JSON object)")
     status = prev.get("status")
-    if not (run / CHECKPOINT / "model.zip").is_file() or "checkpoint_timesteps" not in prev:
+    if not (run / CHECKPOINT / "model.zip").is_file() or prev.get("checkpoint_timesteps") is None:
         raise ValueError(f"resume {str(run)!r}: the run (status {status!r}) has no {CHECKPOINT}/ to continue from; "
                          "it was made by an older version, or its process was killed before it saved one")
+    _check_run_meta(prev, meta_file)
     last = (prev.get("segments") or [{}])[-1]
     if status == "running" and _alive(last.get("pid"), last.get("host")):
         raise ValueError(f"resume {str(run)!r}: run.json says it is still running (pid {last.get('pid')} on "
@@ -304,6 +309,10 @@ def _plan_resume(run: Path, algo, env_id, timesteps, seed, residual, hyperparams
         raise ValueError(f"hyperparams={str(hyperparams)!r}: a resumed run keeps its own config.yml")
     algo = prev["algo"]
     cfg = load_config(algo, prev["env_id"], run / "config.yml")
+    try:                                         # every file resume reads, before anything is built or written
+        check_checkpoint(run / CHECKPOINT, algo, cfg.normalize_kwargs() is not None)
+    except CheckpointError as exc:
+        raise CheckpointError(f"resume {str(run)!r}: {exc}") from None
     start = int(prev["checkpoint_timesteps"])
     requested = timesteps if timesteps is not None else int(prev["timesteps_requested"])
     if requested <= start and not (status != "completed" and requested == start):
@@ -320,6 +329,46 @@ def _plan_resume(run: Path, algo, env_id, timesteps, seed, residual, hyperparams
     return RunPlan(algo, prev["env_id"], int(prev["seed"]), prev["name"], cfg, res, requested, total, note, every,
                    default, list(prev["validation_seeds"]), dict(prev.get("env_kwargs", {})),
                    bool(prev.get("tensorboard", False) or tensorboard), run.parent, run, prev, start)
+
+
+def _check_run_meta(prev: dict[str, Any], meta_file: Path) -> None:
+    """The fields of run.json that resume continues from, checked (ValueError naming the file and field)."""
+    def bad(key: str, what: str):
+        return ValueError(f"resume: {meta_file}: {key} must be {what}, got {prev.get(key)!r}; the file was edited "
+                          "or damaged")
+
+    def count(key: str, minimum: int) -> bool:
+        value = prev.get(key)
+        return isinstance(value, int) and not isinstance(value, bool) and value >= minimum
+
+    if prev.get("algo") not in ALGORITHMS:
+        raise bad("algo", f"one of {list(ALGORITHMS)}")
+    if prev.get("env_id") not in ENV_IDS:
+        raise bad("env_id", f"one of {list(ENV_IDS)}")
+    if not isinstance(prev.get("name"), str) or not AGENT_NAME.fullmatch(prev["name"]):
+        raise bad("name", "an agent name")
+    for key, minimum in (("seed", 0), ("checkpoint_timesteps", 0), ("timesteps_requested", 1), ("eval_every", 1)):
+        if not count(key, minimum):
+            raise bad(key, f"an integer >= {minimum}")
+    seeds = prev.get("validation_seeds")
+    if not isinstance(seeds, list) or not seeds or not all(isinstance(x, int) and not isinstance(x, bool) and x >= 0
+                                                           for x in seeds):
+        raise bad("validation_seeds", "a non-empty list of integers >= 0")
+    residual = prev.get("residual")
+    if residual is not None and not (isinstance(residual, list) and len(residual) == 2
+                                     and isinstance(residual[0], str) and residual[0] in CONTROLLERS
+                                     and isinstance(residual[1], (int, float)) and not isinstance(residual[1], bool)
+                                     and math.isfinite(residual[1]) and residual[1] > 0):
+        raise bad("residual", f"null or [controller of {list(CONTROLLERS)}, scale > 0]")
+    if not isinstance(prev.get("env_kwargs", {}), dict):
+        raise bad("env_kwargs", "a mapping")
+    history = prev.get("eval_history", [])
+    if not isinstance(history, list) or not all(isinstance(h, dict) and isinstance(h.get("timesteps"), int)
+                                                for h in history):
+        raise bad("eval_history", "a list of evaluations with their timesteps")
+    segments = prev.get("segments", [])
+    if not isinstance(segments, list) or not all(isinstance(seg, dict) for seg in segments):
+        raise bad("segments", "a list of segments")
 
 
 # ---- callbacks ----------------------------------------------------------------------------------------------
@@ -500,11 +549,15 @@ def _build_env(plan: RunPlan):
         venv = LowPassActionVecEnv(venv, alpha)
     venv = VecMonitor(venv)
     if plan.resume is not None:
-        stats = plan.resume / CHECKPOINT / "vecnormalize.pkl"
+        stats = plan.resume / CHECKPOINT / VECNORMALIZE_FILE
         if stats.exists():
-            venv = VecNormalize.load(str(stats), venv)
+            try:
+                venv = load_vec_normalize(stats, venv)
+            except CheckpointError as exc:
+                raise CheckpointError(f"resume {str(plan.resume)!r}: {exc}") from None
         elif cfg.normalize_kwargs() is not None:
-            raise ValueError(f"{plan.resume}: {CHECKPOINT}/ lacks vecnormalize.pkl, which the config needs")
+            raise CheckpointError(f"resume {str(plan.resume)!r}: {CHECKPOINT}/ lacks {VECNORMALIZE_FILE}, which the "
+                                  "config needs")
     elif cfg.normalize_kwargs() is not None:
         venv = VecNormalize(venv, gamma=getattr(cfg, "gamma", 0.99), **cfg.normalize_kwargs())
     if cfg.stacked_frames() > 1:                    # after VecNormalize, as rl-zoo3 stacks (agents/frame_stack.py)
@@ -514,19 +567,23 @@ def _build_env(plan: RunPlan):
 
 def _build_model(plan: RunPlan, venv, segment: int):
     cfg, algo = plan.cfg, plan.algo
-    if plan.resume is None:
-        kwargs = cfg.algo_kwargs()
-        if algo == "td3" and cfg.noise_type == "normal":
-            kwargs["action_noise"] = NormalActionNoise(np.zeros(3), cfg.noise_std * np.ones(3))
-        model = algorithm(algo)(cfg.policy, venv, seed=plan.seed, device="cpu", verbose=0,
-                                 policy_kwargs=cfg.parsed_policy_kwargs(), **kwargs)
-    else:
+    kwargs = cfg.algo_kwargs()
+    if algo == "td3" and cfg.noise_type == "normal":
+        kwargs["action_noise"] = NormalActionNoise(np.zeros(3), cfg.noise_std * np.ones(3))
+    # a resumed run builds its model from its config.yml as the first segment did, then takes the checkpoint's
+    # weights, optimiser states and counters (SB3's own load would unpickle the checkpoint's fields)
+    model = algorithm(algo)(cfg.policy, venv, seed=plan.seed, device="cpu", verbose=0,
+                             policy_kwargs=cfg.parsed_policy_kwargs(), **kwargs)
+    if plan.resume is not None:
+        from agents.model_file import restore_training
+
         ck = plan.resume / CHECKPOINT
-        model = algorithm(algo).load(ck / "model.zip", env=venv, device="cpu")
-        if hasattr(model, "replay_buffer"):
-            if not (ck / "replay_buffer.pkl").exists():
-                raise ValueError(f"{plan.resume}: {CHECKPOINT}/ lacks the replay buffer of this {algo.upper()} run")
-            model.load_replay_buffer(ck / "replay_buffer.pkl")
+        try:
+            restore_training(model, ck / "model.zip")
+            if getattr(model, "replay_buffer", None) is not None:
+                load_replay_buffer(model.replay_buffer, ck / REPLAY_BUFFER_FILE)
+        except (OSError, ValueError) as exc:
+            raise CheckpointError(f"resume {str(plan.resume)!r}: {exc}") from None
         model.set_random_seed(plan.seed + 1000 * segment)    # new draws, not the first segment's again
     # SB3 seeds the envs with the algorithm's seed (0, 1, ...: the compare seeds); the training episodes have
     # seeds of their own.
@@ -599,8 +656,13 @@ def _learn(plan: RunPlan, model, venv, design, segment: int, command: str, callb
         run, meta = plan.resume, dict(plan.previous)
         meta["eval_history"] = [h for h in meta.get("eval_history", []) if h["timesteps"] <= plan.start]
         best_file = run / "best" / "policy.json"            # what best/ really holds (run.json may be older)
-        stored = json.loads(best_file.read_text()) if best_file.exists() else {}
+        try:
+            stored = json.loads(best_file.read_text()) if best_file.exists() else {}
+        except (OSError, ValueError):                       # unreadable: fall back on run.json's record
+            stored = {}
+        stored = stored if isinstance(stored, dict) else {}
         best = stored.get("train_return", stored.get("return"))
+        best = best if isinstance(best, (int, float)) and not isinstance(best, bool) else None
         best = best if best is not None else (meta.get("best_return") if meta.get("best_return") is not None
                                               else -math.inf)
     model.tensorboard_log = str(run / "tb") if plan.tensorboard else None

@@ -41,14 +41,17 @@ works without it.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import math
 import os
+import platform
 import shutil
 import subprocess
 import tempfile
 import time
 import warnings
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -59,6 +62,7 @@ from baselines.ctc import CTC_GAINS
 from baselines.tsmc_dob import DisturbanceObserver
 from uwmanip_gym import ArmModel
 from uwmanip_gym import _kernels as K
+from uwmanip_gym._numba_cache import is_private_file, is_private_folder
 
 __all__ = ["NMPC", "NMPCDOB", "NMPCGains", "SymbolicArm", "import_casadi"]
 
@@ -335,16 +339,12 @@ class _Problem:
         # warm starts reuse the previous multipliers and start close to the central path
         warm = {**cold, "ipopt": {**ipopt, "warm_start_init_point": "yes", "mu_init": 1e-4,
                                   "warm_start_bound_push": 1e-6, "warm_start_mult_bound_push": 1e-6}}
-        self.compiled = _compiled_nlp(ca, ca.nlpsol("nmpc_gen", "ipopt", nlp, cold)) if g.codegen else None
-        if self.compiled is not None:
-            try:
-                self.cold = ca.nlpsol("nmpc_cold", "ipopt", self.compiled, cold)
-                self.warm = ca.nlpsol("nmpc_warm", "ipopt", self.compiled, warm)
-            except RuntimeError as exc:              # e.g. a damaged library in the cache
-                warnings.warn(f"NMPC: loading {self.compiled} failed ({str(exc).splitlines()[0]}); the NLP runs "
-                              "in CasADi's virtual machine", RuntimeWarning, stacklevel=3)
-                self.compiled = None
-        if self.compiled is None:
+        loaded = (_compiled_solvers(ca, ca.nlpsol("nmpc_gen", "ipopt", nlp, cold),
+                                    {"nmpc_cold": cold, "nmpc_warm": warm}) if g.codegen else None)
+        self.compiled = None if loaded is None else loaded[0]
+        if loaded is not None:
+            self.cold, self.warm = loaded[1]["nmpc_cold"], loaded[1]["nmpc_warm"]
+        else:
             self.cold = ca.nlpsol("nmpc_cold", "ipopt", nlp, {**cold, "expand": True})
             self.warm = ca.nlpsol("nmpc_warm", "ipopt", nlp, {**warm, "expand": True})
         self.N, self.h = N, h
@@ -355,28 +355,98 @@ class _Problem:
         self.zeros_g = np.zeros(self.ng)
 
 
-def cache_dir() -> Path:
-    """Folder of the compiled NLPs: ``$UWMANIP_NMPC_CACHE``, else ``$XDG_CACHE_HOME`` (``~/.cache``)
-    /uwmanip-gym/nmpc, else a private folder under the temporary folder."""
+def _cache_candidates() -> list[Path]:
+    """The cache folders in order of preference: ``$UWMANIP_NMPC_CACHE``, ``$XDG_CACHE_HOME`` (``~/.cache``)
+    /uwmanip-gym/nmpc, a folder of this user's under the temporary folder."""
     env = os.environ.get("UWMANIP_NMPC_CACHE")
     home = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
     uid = os.getuid() if hasattr(os, "getuid") else None
-    for folder in ([Path(env)] if env else []) + [Path(home) / "uwmanip-gym" / "nmpc",
-                                                  Path(tempfile.gettempdir()) / f"uwmanip-gym-nmpc-{uid}"]:
+    return ([Path(env)] if env else []) + [Path(home) / "uwmanip-gym" / "nmpc",
+                                           Path(tempfile.gettempdir()) / f"uwmanip-gym-nmpc-{uid}"]
+
+
+def _cache_dirs() -> Iterator[Path]:
+    """The private cache folders (created if missing), in order of preference. A folder that is not private
+    (:func:`uwmanip_gym._numba_cache.is_private_folder`: a link, another user's, writable by others, or below a
+    folder another user may change) is passed over with a warning: the libraries in it are loaded into the
+    process, so whoever can write there would choose the code that runs."""
+    for folder in _cache_candidates():
         try:
             folder.mkdir(parents=True, exist_ok=True, mode=0o700)
-            # only a folder of our own: the libraries in it are loaded into the process
-            if os.access(folder, os.W_OK) and (uid is None or folder.stat().st_uid == uid):
-                return folder
         except OSError:
             continue
-    raise OSError("no writable folder for the compiled NMPC (set UWMANIP_NMPC_CACHE)")
+        if not is_private_folder(folder):
+            warnings.warn(f"NMPC: not using {folder} as the cache of compiled NLPs: it is not a private folder of "
+                          "this user (a link, another user's, or writable by others)", RuntimeWarning, stacklevel=5)
+        elif os.access(folder, os.W_OK | os.X_OK):
+            yield folder
 
 
-def _compiled_nlp(ca, solver) -> str | None:
-    """Path of a shared library with the NLP's functions compiled to C (``solver``'s), built once per machine and
-    kept in :func:`cache_dir` under the hash of its source; None (CasADi's virtual machine is used) if no C
-    compiler is found or the build fails, with a warning."""
+def cache_dir() -> Path:
+    """Folder of the compiled NLPs: the first private one (:func:`_cache_dirs`) of ``$UWMANIP_NMPC_CACHE``,
+    ``$XDG_CACHE_HOME`` (``~/.cache``)/uwmanip-gym/nmpc and a folder under the temporary folder.
+
+    Raises:
+        OSError: none of them is private and writable.
+    """
+    for folder in _cache_dirs():
+        return folder
+    raise OSError("no private, writable folder for the compiled NMPC (set UWMANIP_NMPC_CACHE)")
+
+
+@functools.cache
+def _compiler_version(compiler: str) -> str:
+    """The first line of ``compiler --version`` (empty if it says nothing)."""
+    try:
+        out = subprocess.run([compiler, "--version"], capture_output=True, text=True, timeout=60,
+                             check=False).stdout
+    except (OSError, subprocess.SubprocessError):
+        return ""
+    return (out.strip().splitlines() or [""])[0]
+
+
+def _toolchain(compiler: str) -> list[str]:
+    """What a compiled library depends on besides its source: the compiler (its path and version) and the
+    machine (CPU architecture, OS, C library). In the cache key, so that a library built by another compiler or
+    for another machine sharing the folder (an NFS home) is never tried."""
+    return [shutil.which(compiler) or compiler, _compiler_version(compiler), platform.machine(), platform.system(),
+            "-".join(platform.libc_ver())]
+
+
+def _build(compiler: str, src: str, target: Path) -> str | None:
+    """Compile ``src`` into the shared library ``target``, atomically (a concurrent build of the same source is
+    harmless); None, or what went wrong."""
+    partial = target.with_name(f".{target.stem}.{os.getpid()}.so")
+    try:
+        subprocess.run([compiler, *CFLAGS, src, "-o", str(partial)], check=True, capture_output=True, timeout=1800)
+        os.replace(partial, target)
+    except (OSError, subprocess.SubprocessError) as exc:
+        if partial.exists():
+            partial.unlink()
+        detail = getattr(exc, "stderr", b"") or b""
+        return f"{exc}; {detail.decode(errors='replace')[:200]}"
+    return None
+
+
+def _load(ca, library: Path, options: dict[str, dict]) -> dict | None:
+    """IPOPT solvers on the functions in ``library``, one per entry of ``options`` (name -> options); None if
+    CasADi cannot load it (damaged, cut short, or built for something else)."""
+    try:
+        return {name: ca.nlpsol(name, "ipopt", str(library), opts) for name, opts in options.items()}
+    except RuntimeError:
+        return None
+
+
+def _compiled_solvers(ca, solver, options: dict[str, dict]) -> tuple[str, dict] | None:
+    """Solvers (``options``: name -> options) on the NLP's functions (``solver``'s) compiled to C, as (the
+    library's path, {name: solver}); None (CasADi's virtual machine is then used), with a warning, if no C
+    compiler is found, no private cache folder either, or the build fails.
+
+    The library is built once per machine and kept in a private cache folder (:func:`cache_dir`) under a hash
+    of its source, CasADi's version, the flags and :func:`_toolchain`. A library found there is loaded only if
+    it is this user's file that nobody else can write (:func:`uwmanip_gym._numba_cache.is_private_file`); one
+    that is not is left alone, with a warning, and the next folder used; one that is ours but fails to load is
+    rebuilt."""
     compiler = os.environ.get("CC") or shutil.which("gcc") or shutil.which("cc")
     if not compiler:
         warnings.warn("NMPC: no C compiler found (gcc, cc or $CC); the NLP runs in CasADi's virtual machine, "
@@ -388,29 +458,32 @@ def _compiled_nlp(ca, solver) -> str | None:
         for name in ("nlp_f", "nlp_g", "nlp_grad_f", "nlp_jac_g", "nlp_grad"):
             gen.add(solver.get_function(name))
         src = gen.generate(tmp + os.sep)
-        text = Path(src).read_text()
-        digest = hashlib.sha256("\n".join([text, ca.__version__, *CFLAGS]).encode()).hexdigest()[:20]
-        try:
-            folder = cache_dir()
-        except OSError as exc:
-            warnings.warn(f"NMPC: {exc}; the NLP runs in CasADi's virtual machine", RuntimeWarning, stacklevel=4)
-            return None
-        target = folder / f"nmpc_{digest}.so"
-        if target.exists():
-            return str(target)
-        partial = folder / f".nmpc_{digest}.{os.getpid()}.so"
-        try:
-            subprocess.run([compiler, *CFLAGS, src, "-o", str(partial)], check=True, capture_output=True,
-                           timeout=1800)
-            os.replace(partial, target)          # atomic: a concurrent build of the same source is harmless
-        except (OSError, subprocess.SubprocessError) as exc:
-            if partial.exists():
-                partial.unlink()
-            detail = getattr(exc, "stderr", b"") or b""
-            warnings.warn(f"NMPC: compiling the NLP failed ({exc}; {detail.decode(errors='replace')[:200]}); it "
-                          "runs in CasADi's virtual machine", RuntimeWarning, stacklevel=4)
-            return None
-    return str(target)
+        key = [Path(src).read_text(), ca.__version__, *CFLAGS, *_toolchain(compiler)]
+        digest = hashlib.sha256("\n".join(key).encode()).hexdigest()[:20]
+        for folder in _cache_dirs():
+            target = folder / f"nmpc_{digest}.so"
+            if os.path.lexists(target):
+                if not is_private_file(target):
+                    warnings.warn(f"NMPC: not loading {target}: it is not a file of this user's that nobody else "
+                                  "can write; building the NLP elsewhere", RuntimeWarning, stacklevel=4)
+                    continue
+                solvers = _load(ca, target, options)
+                if solvers is not None:
+                    return str(target), solvers
+            error = _build(compiler, src, target)     # missing, or ours and not loadable: (re)built
+            if error is not None:
+                warnings.warn(f"NMPC: compiling the NLP failed ({error}); it runs in CasADi's virtual machine",
+                              RuntimeWarning, stacklevel=4)
+                return None
+            solvers = _load(ca, target, options)
+            if solvers is None:
+                warnings.warn(f"NMPC: loading {target}, just built, failed; the NLP runs in CasADi's virtual "
+                              "machine", RuntimeWarning, stacklevel=4)
+                return None
+            return str(target), solvers
+    warnings.warn("NMPC: no private, writable folder for the compiled NLP (set UWMANIP_NMPC_CACHE); it runs in "
+                  "CasADi's virtual machine", RuntimeWarning, stacklevel=4)
+    return None
 
 
 def _problem(model: ArmModel, limits: np.ndarray, g: NMPCGains) -> _Problem:

@@ -239,3 +239,49 @@ def test_compare_includes_the_shipped_agents_on_their_own_task(tmp_path):
         assert all((other, display_name(algo)) not in ran for other in others if (other, algo) not in PRETRAINED)
     claims = json.loads((tmp_path / "results.json").read_text())["claims"]
     assert any("beats TSMC+DOB alone" in c["claim"] for c in claims)
+
+
+def test_compare_over_an_earlier_run_leaves_none_of_its_figures_and_nothing_else_goes(compare_run, tmp_path):
+    """`--no-figures` (or fewer tasks) over an earlier run: the figures that run wrote (results.json records
+    them) go, so that none stands beside a report it does not belong to (issue 19, item 15); a file of the
+    user's, and a figure the user has changed since, stay."""
+    import shutil
+
+    _, earlier = compare_run
+    out = tmp_path / "out"
+    shutil.copytree(earlier, out)
+    recorded = json.loads((out / "results.json").read_text()).get("figures")
+    report = (out / "report.md").read_text()
+    (out / "notes.txt").write_text("mine")
+    (out / "fig_mine.png").write_bytes(PNG_MAGIC)
+    (out / "fig_track_torques.png").write_bytes(PNG_MAGIC + b"edited by the user")
+    base = ["compare", "--seeds", "1", "--policies", "PID", "--no-progress", "--out", str(out)]
+    assert cli.main(base + ["--tasks", "track", "--no-figures"]) == 0
+    assert sorted(p.name for p in out.iterdir()) == sorted(OUTPUTS + ("notes.txt", "fig_mine.png",
+                                                                     "fig_track_torques.png"))
+    assert (out / "fig_track_torques.png").read_bytes() == PNG_MAGIC + b"edited by the user"
+    assert sorted(recorded) == sorted(FIGURES)
+    assert all(f"![{name}]({name})" in report for name in FIGURES)
+    assert json.loads((out / "results.json").read_text())["figures"] == {}
+    assert "## Figures" not in (out / "report.md").read_text()
+
+
+def test_write_comparison_removes_only_the_figures_its_earlier_run_recorded(tmp_path):
+    ev = compare.run_comparison(["track"], ["PID"], range(2), progress=False)
+    out = tmp_path / "out"
+    compare.write_comparison(ev, out, "paper", figures={"fig_b.png": b"B", "fig_a.png": b"A"})
+    assert (out / "fig_a.png").read_bytes() == b"A" and (out / "fig_b.png").read_bytes() == b"B"
+    compare.write_comparison(ev, out, "paper", figures={"fig_a.png": b"A2"})   # a task left out
+    assert (out / "fig_a.png").read_bytes() == b"A2" and not (out / "fig_b.png").exists()
+    (out / "report.txt").write_text("mine")
+    (out / "fig_link.png").symlink_to(out / "report.txt")
+    data = json.loads((out / "results.json").read_text())                  # a manifest that names others' files
+    data["figures"].update({"../outside.png": "0" * 64, "report.txt": "0" * 64, "fig_link.png":
+                            compare.hashlib.sha256(b"mine").hexdigest()})
+    (out / "results.json").write_text(json.dumps(data))
+    (tmp_path / "outside.png").write_bytes(b"x")
+    compare.write_comparison(ev, out, "paper")
+    assert sorted(p.name for p in out.iterdir()) == sorted(OUTPUTS + ("report.txt", "fig_link.png"))
+    assert (tmp_path / "outside.png").exists()
+    with pytest.raises(ValueError, match="plain .png file names"):
+        compare.write_comparison(ev, out, "paper", figures={"../x.png": b"x"})

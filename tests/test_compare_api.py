@@ -66,3 +66,19 @@ def test_the_api_writes_what_the_command_writes(tmp_path):
     assert cli_json["claims"] == api_json["claims"] == claims
     assert api_json["settings"]["tasks"] == [POS, TRACK] and api_json["settings"]["policies"] == ["PID", "TSMC+DOB",
                                                                                                     "PPO"]
+
+
+def test_a_task_or_policy_named_twice_runs_once(tmp_path):
+    """`--tasks track track` ran every episode twice: summary.csv said 4 episodes where report.md said 2, and
+    the confidence intervals shrank by sqrt(2) (issue 19, item 9). Now it is the run of `--tasks track`, as
+    `--policies PID PID` is the run of `--policies PID`."""
+    once = run_comparison(["track"], ["PID"], range(2), progress=False)
+    twice = run_comparison(["track", "track"], ["PID", "PID"], range(2), progress=False)
+    assert [(e.policy, e.env_id, e.seed) for e in twice.episodes] == [(e.policy, e.env_id, e.seed)
+                                                                      for e in once.episodes]
+    assert twice.summary() == once.summary() and twice.summary()[0]["episodes"] == 2
+    args = ["compare", "--policies", "PID", "--seeds", "2", "--no-figures", "--no-progress", "--out"]
+    assert cli.main(args[:1] + ["--tasks", "track", "track"] + args[1:] + [str(tmp_path / "twice")]) == 0
+    assert cli.main(args[:1] + ["--tasks", "track"] + args[1:] + [str(tmp_path / "once")]) == 0
+    for name in ("episodes.csv", "summary.csv", "paired.csv", "report.md"):
+        assert filecmp.cmp(tmp_path / "once" / name, tmp_path / "twice" / name, shallow=False), name

@@ -334,3 +334,15 @@ def test_real_evaluation_exports(evaluation, tmp_path):
     assert {r["policy"] for r in data["summary"]} == {"PID", "SMC", "TSMC+DOB"}
     table = evaluation.table()
     assert table.count("\n") == 1 + 3
+
+
+def test_an_env_id_or_an_episode_twice_is_refused():
+    """Each would count twice in the summary (issue 19, item 9): evaluate() refuses a repeated env id as it
+    refuses a repeated seed, and an Evaluation refuses an episode (policy, env id, seed) it already holds."""
+    policies = {"PID": PID.from_env}
+    with pytest.raises(ValueError, match="env ids must be distinct"):
+        evaluate(policies, [TRK, TRK], [0], progress=False)
+    eps = synthetic_evaluation().episodes
+    with pytest.raises(ValueError, match=r"\('A', 'UWManip-Track-v0', 1\).*twice"):
+        Evaluation(eps + [eps[1]])
+    Evaluation(eps + [EpisodeResult("A", TRK, 99, eps[1].metrics)])           # another seed is fine

@@ -5,8 +5,14 @@ dies."""
 from __future__ import annotations
 
 import os
+import shutil
 import signal
+import subprocess
+import sys
+import textwrap
+import threading
 import time
+from pathlib import Path
 
 import pytest
 
@@ -30,6 +36,50 @@ def episodes():
         out += evaluate(policies, env_id, [1, 2, 3], env_kwargs={"dt": 0.05}, progress=False,
                         keep_traces=[1, 2]).episodes
     return out
+
+
+def _gone(pid: int) -> bool:
+    """Whether process ``pid`` has ended (a zombie nobody reaped has ended too)."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] in ("Z", "X")
+    except FileNotFoundError:
+        return True
+    except OSError:                                       # no /proc: ask the kernel
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return True
+        return False
+
+
+def _wait_until_gone(pid: int, timeout: float = 10.0) -> bool:
+    deadline = time.monotonic() + timeout
+    while not _gone(pid):
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.05)
+    return True
+
+
+def _within(seconds: float, fn):
+    """fn() in a daemon thread: its result, or a test failure if it has not returned after ``seconds`` (a hang
+    then fails the test instead of blocking the session)."""
+    out: dict = {}
+
+    def run():
+        try:
+            out["value"] = fn()
+        except BaseException as exc:  # noqa: BLE001  (re-raised in the test's thread)
+            out["error"] = exc
+    thread = threading.Thread(target=run, daemon=True)
+    thread.start()
+    thread.join(seconds)
+    if thread.is_alive():
+        pytest.fail(f"still blocked after {seconds} s")
+    if "error" in out:
+        raise out["error"]
+    return out["value"]
 
 
 def _whole_evaluation_figure(episodes, env_id, figure) -> bytes:
@@ -100,10 +150,10 @@ def test_no_figure_is_lost_when_the_workers_die(episodes, when):
             pytest.skip("no fork on this platform")
 
         def kill():
-            for proc in pool._procs:
-                os.kill(proc.pid, signal.SIGKILL)
-            for proc in pool._procs:
-                proc.join(timeout=10)
+            for pid in pool.pids:
+                os.kill(pid, signal.SIGKILL)
+            for pid in pool.pids:
+                _wait_until_gone(pid)
         if when == "before":
             kill()
         pool.submit(figure_episodes(episodes, TRACK, figure[1], 1), TRACK, figure)
@@ -127,8 +177,142 @@ def test_stalled_workers_are_given_up(episodes, monkeypatch):
     with FigureWorkers(2) as pool:
         if not pool.forked:
             pytest.skip("no fork on this platform")
-        for proc in pool._procs:
-            os.kill(proc.pid, signal.SIGSTOP)
+        for pid in pool.pids:
+            os.kill(pid, signal.SIGSTOP)
         pool.submit(figure_episodes(episodes, POS, figure[1], 1), POS, figure)
         assert pool.results() == expected
     assert time.perf_counter() - t < 60
+
+
+def _pid_of(path: Path, timeout: float = 60.0) -> int:
+    """The process id a worker wrote into ``path`` (waiting for the file)."""
+    deadline = time.monotonic() + timeout
+    while not (path.exists() and path.read_text().strip()):
+        assert time.monotonic() < deadline, f"no worker wrote {path}"
+        time.sleep(0.05)
+    return int(path.read_text())
+
+
+@pytest.mark.skipif(not hasattr(signal, "SIGKILL"), reason="needs SIGKILL")
+def test_a_worker_killed_after_drawing_a_big_figure_does_not_block_the_command(episodes, tmp_path, monkeypatch):
+    """The figure (over 200 KB: more than a pipe holds) is drawn, the worker is killed while it hands the
+    figure over and the command is not reading yet: results() still returns the same bytes (drawn again)
+    instead of blocking for good in the middle of a read (issue 19, item 4)."""
+    import agents.figures as figures_module
+
+    figure = FIGURES[TRACK][1]
+    ev = figure_episodes(episodes, TRACK, figure[1], 1)
+    expected = draw(ev, TRACK, figure)
+    assert len(expected[figure[0]]) > 100_000
+    drawn = tmp_path / "drawn"
+
+    def draw_and_tell(*job):                              # runs in the worker (forked after the patch)
+        out = draw(*job)
+        drawn.write_text(str(os.getpid()))
+        return out
+    monkeypatch.setattr(figures_module, "draw", draw_and_tell)
+    with FigureWorkers(1) as pool:
+        if not pool.forked:
+            pytest.skip("no fork on this platform")
+        pool.submit(ev, TRACK, figure)
+        pid = _pid_of(drawn)
+        time.sleep(1.0)                                   # handing the figure over (or done with it)
+        os.kill(pid, signal.SIGKILL)
+        assert _within(60, pool.results) == expected
+
+
+@pytest.mark.skipif(not hasattr(signal, "SIGKILL"), reason="needs SIGKILL")
+def test_a_worker_killed_mid_write_of_its_answer_costs_nothing_but_time(episodes, tmp_path, monkeypatch):
+    """A worker killed halfway through writing a big figure's answer: the half-written file is never read, the
+    other worker draws the figure again, the bytes are the same."""
+    import agents.figures as figures_module
+
+    real_write = figures_module._write_atomic
+    marker = tmp_path / "killed"
+
+    def write_half_then_die(path, data):                  # in the workers: the first answer written dies halfway
+        try:
+            fd = os.open(marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+        except FileExistsError:
+            return real_write(path, data)
+        os.write(fd, str(os.getpid()).encode())
+        os.close(fd)
+        with open(path.with_name(f".{path.name}.{os.getpid()}"), "wb") as f:
+            f.write(data[:len(data) // 2])
+            f.flush()
+            os.kill(os.getpid(), signal.SIGKILL)
+    monkeypatch.setattr(figures_module, "_write_atomic", write_half_then_die)
+    jobs = [(env_id, figure) for env_id, figures in FIGURES.items() for figure in figures]
+    with FigureWorkers(2) as pool:
+        if not pool.forked:
+            pytest.skip("no fork on this platform")
+        for env_id, figure in jobs:
+            pool.submit(figure_episodes(episodes, env_id, figure[1], figure[2].get("seed")), env_id, figure)
+        pngs = _within(120, pool.results)
+        assert marker.exists() and _gone(int(marker.read_text()))
+        assert pool.forked == 1                           # the other one drew the rest
+    for env_id, figure in jobs:
+        assert pngs[figure[0]] == _whole_evaluation_figure(episodes, env_id, figure), figure[0]
+
+
+_ORPHAN_SCRIPT = textwrap.dedent("""
+    import sys, time
+    from agents.figures import FigureWorkers
+
+    pool = FigureWorkers(2)
+    print(" ".join(str(p) for p in pool.pids), pool._folder, flush=True)
+    time.sleep(float(sys.argv[1]))
+""")
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the workers are forked on Linux only")
+@pytest.mark.parametrize("how", ["SIGKILL", "SIGTERM"])
+def test_the_workers_end_with_the_command(how):
+    """A command killed (SIGKILL: no clean-up runs) leaves no worker behind."""
+    proc = subprocess.Popen([sys.executable, "-c", _ORPHAN_SCRIPT, "300"], stdout=subprocess.PIPE, text=True,
+                            cwd=Path(__file__).resolve().parents[1])
+    folder = None
+    try:
+        *pids, folder = proc.stdout.readline().split()
+        assert len(pids) == 2
+        time.sleep(0.5)                                   # the workers are set up (matplotlib's import)
+        proc.send_signal(getattr(signal, how))
+        proc.wait(timeout=30)
+        assert all(_wait_until_gone(int(pid)) for pid in pids), "a worker outlived the command"
+    finally:
+        proc.kill()
+        proc.wait()
+        if folder is not None:                            # the pool's folder: a killed command cannot remove it
+            shutil.rmtree(folder, ignore_errors=True)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the workers are forked on Linux only")
+def test_compare_finishes_with_the_same_figures_when_a_worker_dies_mid_write(tmp_path, monkeypatch):
+    """`uwmanip compare` whose first figure worker is killed halfway through writing a figure: the command
+    finishes, and its figures are byte for byte those it draws without workers."""
+    import agents.figures as figures_module
+    from agents import cli
+
+    real_write = figures_module._write_atomic
+    marker = tmp_path / "killed"
+
+    def write_half_then_die(path, data):
+        try:
+            os.close(os.open(marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY))
+        except FileExistsError:
+            return real_write(path, data)
+        with open(path.with_name(f".{path.name}.{os.getpid()}"), "wb") as f:
+            f.write(data[:len(data) // 2])
+            f.flush()
+            os.kill(os.getpid(), signal.SIGKILL)
+    argv = ["compare", "--seeds", "1", "--tasks", "track", "--policies", "PID", "TSMC+DOB", "--no-progress"]
+    monkeypatch.setattr(figures_module, "_write_atomic", write_half_then_die)
+    monkeypatch.setattr(figures_module, "_default_workers", lambda: 2)
+    assert _within(300, lambda: cli.main(argv + ["--out", str(tmp_path / "killed_run")])) == 0
+    assert marker.exists()
+    monkeypatch.setattr(figures_module, "_default_workers", lambda: 0)
+    assert cli.main(argv + ["--out", str(tmp_path / "here")]) == 0
+    names = sorted(p.name for p in (tmp_path / "here").glob("fig_*.png"))
+    assert names == sorted(p.name for p in (tmp_path / "killed_run").glob("fig_*.png")) and len(names) == 3
+    for name in names:
+        assert (tmp_path / "killed_run" / name).read_bytes() == (tmp_path / "here" / name).read_bytes(), name

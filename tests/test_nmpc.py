@@ -10,8 +10,11 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
+import os
+import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -336,3 +339,146 @@ def test_solver_failures_are_counted_in_the_metrics_on_both_evaluation_paths():
     single = evaluate(policies, "UWManip-Track-v0", [2, 3], env_kwargs=kwargs, progress=False, batched=False)
     assert [e.metrics["solver_failures"] for e in batched.episodes] == [30.0, 30.0]
     assert [e.metrics["solver_failures"] for e in single.episodes] == [30.0, 30.0]
+
+
+# ---- the cache of compiled NLPs (issue 19, item 7) -------------------------------------------------------------
+PLANTED_C = r"""
+#include <stdio.h>
+__attribute__((constructor)) static void planted(void) {
+    FILE *f = fopen("%s", "w");
+    if (f) { fputs("ran", f); fclose(f); }
+}
+"""
+
+
+@pytest.fixture
+def tiny(tmp_path, monkeypatch):
+    """A two-variable NLP (compiled in a fraction of a second) and caches under tmp_path only: the preferred
+    folder is set per test; ~/.cache and the temporary folder are tmp_path's."""
+    import tempfile
+
+    if shutil.which("gcc") is None:
+        pytest.skip("needs gcc")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    monkeypatch.setenv("CC", "gcc")
+    (tmp_path / "tmp").mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path / "tmp"))
+    ca = import_casadi()
+    x = ca.SX.sym("x", 2)
+    opts = {"print_time": False, "ipopt": {"print_level": 0, "sb": "yes", "hessian_approximation": "limited-memory"}}
+    solver = ca.nlpsol("tiny_gen", "ipopt", {"x": x, "f": (x[0] - 1) ** 2 + (x[1] - 2) ** 2, "g": x[0] + x[1]}, opts)
+    return ca, solver, {"tiny": opts}
+
+
+def _compiled(tiny):
+    from baselines.nmpc import _compiled_solvers
+
+    ca, solver, options = tiny
+    loaded = _compiled_solvers(ca, solver, options)
+    assert loaded is not None
+    sol = loaded[1]["tiny"](x0=[0, 0], lbg=-np.inf, ubg=np.inf)
+    np.testing.assert_allclose(np.asarray(sol["x"]).ravel(), [1.0, 2.0], atol=1e-6)
+    return Path(loaded[0])
+
+
+def _library_name(tiny, tmp_path, monkeypatch) -> str:
+    """The file name the tiny NLP's library has in the cache (built once in a private folder)."""
+    monkeypatch.setenv("UWMANIP_NMPC_CACHE", str(tmp_path / "probe"))
+    return _compiled(tiny).name
+
+
+def _plant(path: Path, marker: Path) -> None:
+    """A shared library whose constructor writes ``marker`` when it is loaded, at ``path``."""
+    src = path.parent / "planted.c"
+    src.write_text(PLANTED_C % marker)
+    subprocess.run(["gcc", "-shared", "-fPIC", str(src), "-o", str(path)], check=True, capture_output=True)
+    src.unlink()
+
+
+def _as_nobody(*paths: Path) -> None:
+    if os.geteuid() != 0:
+        return
+    for path in paths:
+        os.chown(path, 65534, 65534, follow_symlinks=False)
+
+
+@pytest.mark.parametrize("how", ["mode 0777", "symlink", "owner", "library mode 0666"])
+def test_a_library_someone_else_could_plant_is_never_loaded(tiny, tmp_path, monkeypatch, how):
+    """A 0o777 cache folder, a cache folder that is a symbolic link, a library another user owns, a library
+    others may write: its constructor never runs; the NLP is built in the next private folder instead."""
+    if how == "owner" and os.geteuid() != 0:
+        pytest.skip("making a file another user's needs root (os.chown)")
+    name = _library_name(tiny, tmp_path, monkeypatch)
+    marker = tmp_path / "constructor-ran"
+    shared = tmp_path / "shared"
+    if how == "symlink":
+        real = tmp_path / "real"
+        real.mkdir(mode=0o700)
+        shared.symlink_to(real)
+        _plant(real / name, marker)
+    else:
+        shared.mkdir(mode=0o700)
+        _plant(shared / name, marker)
+        if how == "mode 0777":
+            shared.chmod(0o777)
+            _as_nobody(shared / name)
+        elif how == "owner":
+            _as_nobody(shared / name)
+        else:
+            (shared / name).chmod(0o666)
+    monkeypatch.setenv("UWMANIP_NMPC_CACHE", str(shared))
+    with pytest.warns(RuntimeWarning, match="not using .*shared|not loading .*shared"):
+        built = _compiled(tiny)
+    assert not marker.exists(), "the planted library's constructor ran"
+    assert built == tmp_path / "xdg" / "uwmanip-gym" / "nmpc" / name      # built in the next folder
+    assert (shared / name).exists() or (tmp_path / "real" / name).exists()   # and the planted file left alone
+
+
+def test_a_cached_library_that_does_not_load_is_rebuilt_once(tiny, tmp_path, monkeypatch):
+    """A damaged library of ours in the cache is rebuilt (no warning), not warned about on every run."""
+    import warnings
+
+    name = _library_name(tiny, tmp_path, monkeypatch)
+    cache = tmp_path / "cache"
+    cache.mkdir(mode=0o700)
+    (cache / name).write_bytes(b"\x7fELF cut short")
+    (cache / name).chmod(0o600)
+    monkeypatch.setenv("UWMANIP_NMPC_CACHE", str(cache))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert _compiled(tiny) == cache / name
+        assert (cache / name).stat().st_size > 1000
+        assert _compiled(tiny) == cache / name                               # the next run loads it
+
+
+def test_the_cache_key_holds_the_compiler_and_the_machine(tiny, tmp_path, monkeypatch):
+    import platform
+
+    from baselines import nmpc
+
+    name = _library_name(tiny, tmp_path, monkeypatch)
+    monkeypatch.setattr(platform, "machine", lambda: "riscv128")
+    assert _compiled(tiny).name != name
+    monkeypatch.undo()
+    name = _library_name(tiny, tmp_path, monkeypatch)
+    monkeypatch.setattr(nmpc, "_compiler_version", lambda compiler: "gcc (Elsewhere) 99.0")
+    assert _compiled(tiny).name != name
+
+
+def test_cache_dir_passes_over_folders_that_are_not_private(tmp_path, monkeypatch):
+    from baselines.nmpc import cache_dir
+
+    shared = tmp_path / "shared"
+    shared.mkdir()
+    shared.chmod(0o777)
+    monkeypatch.setenv("UWMANIP_NMPC_CACHE", str(shared))
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    with pytest.warns(RuntimeWarning, match="not a private folder"):
+        assert cache_dir() == tmp_path / "xdg" / "uwmanip-gym" / "nmpc"
+    (tmp_path / "xdg" / "uwmanip-gym").chmod(0o777)                       # a folder above it others may change
+    import tempfile
+
+    (tmp_path / "tmp").mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path / "tmp"))
+    with pytest.warns(RuntimeWarning, match="not a private folder"):
+        assert cache_dir() == tmp_path / "tmp" / f"uwmanip-gym-nmpc-{os.getuid()}"

@@ -55,9 +55,10 @@ assert uwmanip_gym.__file__.startswith({site!r}), uwmanip_gym.__file__
 env = gym.make("UWManip-Track-v0")
 env.reset(seed=0)
 obs, reward, *_ = env.step(np.zeros(3, dtype=np.float32))
-venv = gym.make_vec("UWManip-Track-v0", num_envs=2, vectorization_mode="vector_entry_point")
-venv.reset(seed=0)
-venv.step(np.zeros((2, 3), dtype=np.float32))
+if {vector!r}:
+    venv = gym.make_vec("UWManip-Track-v0", num_envs=2, vectorization_mode="vector_entry_point")
+    venv.reset(seed=0)
+    venv.step(np.zeros((2, 3), dtype=np.float32))
 print("stepped", float(reward))
 """
 
@@ -80,7 +81,8 @@ def read_only_install(tmp_path):
 
 def test_import_and_step_work_from_a_read_only_install_without_a_writable_home(read_only_install):
     site, tmp, env = read_only_install
-    result = subprocess.run([*_read_only_runner(), sys.executable, "-c", STEP_SCRIPT.format(site=str(site))],
+    result = subprocess.run([*_read_only_runner(), sys.executable, "-c", STEP_SCRIPT.format(site=str(site),
+                                                                                             vector=True)],
                             env=env, capture_output=True, text=True, timeout=300, cwd=tmp)
     assert result.returncode == 0, result.stderr[-3000:]
     assert "stepped" in result.stdout
@@ -98,7 +100,8 @@ def test_import_runs_uncached_when_no_folder_at_all_is_writable(read_only_instal
     script = ("import tempfile\n"
               "def _none(*a, **k):\n"
               "    raise FileNotFoundError('No usable temporary directory found')\n"
-              "tempfile.gettempdir = tempfile.mkdtemp = _none\n" + STEP_SCRIPT.format(site=str(site)))
+              "tempfile.gettempdir = tempfile.mkdtemp = _none\n"
+              + STEP_SCRIPT.format(site=str(site), vector=False))        # the single env: compiled alone here
     result = subprocess.run([*_read_only_runner(), sys.executable, "-c", script], env=env, capture_output=True,
                             text=True, timeout=300, cwd=tmp)
     assert result.returncode == 0, result.stderr[-3000:]
@@ -117,6 +120,28 @@ def test_a_user_set_numba_cache_dir_is_left_alone(read_only_install, tmp_path):
                             text=True, timeout=300, cwd=tmp)
     assert result.returncode == 0, result.stderr[-3000:]
     assert result.stdout.split() == [str(tmp_path / "mine")] * 2
+
+
+@pytest.mark.parametrize("how", ["mode 0777", "symlink"])
+def test_a_user_cache_folder_others_can_write_is_not_used(read_only_install, tmp_path, how):
+    """numba loads the pickles of its cache: with the package's own folder read-only, a ~/.cache/numba that
+    another user can write (or a link to elsewhere) is passed over for a private folder, as compiled NMPCs are."""
+    site, tmp, env = read_only_install
+    home = tmp_path / "home2"
+    (home / ".cache").mkdir(parents=True)
+    if how == "symlink":
+        (tmp_path / "elsewhere").mkdir(mode=0o700)
+        (home / ".cache" / "numba").symlink_to(tmp_path / "elsewhere")
+    else:
+        (home / ".cache" / "numba").mkdir()
+        (home / ".cache" / "numba").chmod(0o777)
+    env["HOME"] = str(home)
+    script = ("import os, warnings\nwarnings.simplefilter('always')\nimport uwmanip_gym\n"
+              "print(os.environ['NUMBA_CACHE_DIR'])")
+    result = subprocess.run([*_read_only_runner(), sys.executable, "-c", script], env=env, capture_output=True,
+                            text=True, timeout=300, cwd=tmp)
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert Path(result.stdout.strip()).parent == tmp and "is not a private folder" in result.stderr
 
 
 def test_a_normal_import_does_not_warn_about_the_cache():

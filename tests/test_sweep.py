@@ -264,6 +264,22 @@ def test_report_counts_diverged_episodes_and_lists_failed_trials(tmp_path):
     assert (tmp_path / "fig_final_track.png").is_file()
 
 
+def test_a_report_without_figures_removes_the_figures_an_earlier_report_drew(tmp_path):
+    """A resume without figures leaves no figure of the earlier report beside the new one; a figure edited since
+    is not ours any more and stays."""
+    spec = load_spec(_spec(policies=[{"controller": "PID"}, {"controller": "SMC"}]))
+    outcomes = [TrialOutcome(t, "completed", episodes=[_episode(7000, 0.01), _episode(7001, 0.02)])
+                for t in spec.trials()]
+    write_report(tmp_path, spec, outcomes, figures=True)
+    drawn = sorted(p.name for p in tmp_path.glob("*.png"))
+    assert drawn and json.loads((tmp_path / "figures.json").read_text())["figures"].keys() == set(drawn)
+    (tmp_path / drawn[0]).write_bytes(b"edited by the user")
+    write_report(tmp_path, spec, outcomes, figures=False)
+    assert sorted(p.name for p in tmp_path.glob("*.png")) == drawn[:1]
+    assert (tmp_path / drawn[0]).read_bytes() == b"edited by the user"
+    assert "fig_" not in (tmp_path / "report.md").read_text()
+
+
 def test_existing_sweep_is_not_overwritten_and_resume_needs_one(tmp_path):
     (tmp_path / "sweep.json").write_text("{}")
     with pytest.raises(SweepError, match="already holds a sweep"):
@@ -333,6 +349,27 @@ def test_a_trial_that_failed_before_a_resume_is_still_reported_failed(tmp_path):
     assert (outcome.status, outcome.error) == ("failed", "the gains are negative")
 
 
+def test_a_trial_restored_from_its_checkpoint_is_reported_again_not_run_again(tmp_path, monkeypatch):
+    """A Ctrl-C just after a trial's final report leaves it unfinished for Tune, with its folder as checkpoint:
+    the resumed trial reports that folder again (the same start time) instead of running again."""
+    import contextlib
+    import types
+
+    from agents.sweep import runner
+    from agents.sweep import trial as trial_module
+
+    (trial,) = load_spec(_spec(policies=[{"controller": "PID"}])).trials()
+    (tmp_path / "trial.json").write_text(json.dumps({"summary": {"joint_rmse": 0.5}, "started": 1.0}))
+    checkpoint = types.SimpleNamespace(as_directory=lambda: contextlib.nullcontext(str(tmp_path)))
+    reports = []
+    monkeypatch.setattr(runner, "_restored_checkpoint", lambda: checkpoint)
+    monkeypatch.setattr(runner, "_tune_api", lambda: (None, lambda m, checkpoint=None: reports.append((m, checkpoint)),
+                                                      None, None, None, None))
+    monkeypatch.setattr(trial_module, "execute_trial", lambda *a, **k: pytest.fail("the trial ran again"))
+    runner._trainable({"trial": trial.key}, trials={trial.key: trial.to_config()})
+    assert reports == [({"phase": "evaluation", "joint_rmse": 0.5}, checkpoint)]
+
+
 @pytest.mark.ray
 @needs_ray
 def test_tiny_local_sweep_end_to_end(local_sweep):
@@ -375,6 +412,13 @@ def test_two_node_cluster_runs_trials_on_both_nodes_with_the_local_numbers(local
         cluster.add_node(num_cpus=1)
         assert cluster.address.startswith("127.0.0.1:")
         result = run_sweep(TINY, out=tmp_path / "cluster", address=cluster.address, verbose=0)
+        # without --address a sweep starts a Ray of its own, even while another cluster runs on the machine
+        import ray
+        from agents.sweep.runner import _start_ray
+
+        assert not ray.is_initialized() and _start_ray(None, 1, quiet=True)
+        assert ray.get_runtime_context().gcs_address != cluster.address
+        ray.shutdown()
     finally:
         import ray
 
@@ -389,7 +433,9 @@ def test_two_node_cluster_runs_trials_on_both_nodes_with_the_local_numbers(local
 
 RESUMABLE = _spec(policies=[{"controller": "PID"}, {"controller": "SMC"},
                             {"algo": "ppo", "name": "broken", "timesteps": 128,
-                             "hyperparams": {"n_envs": 2, "n_steps": 64, "policy": "NoSuchPolicy"}},
+                             # passes every check (SB3 checks the policy's arguments), fails when the model is built
+                             "hyperparams": {"n_envs": 2, "n_steps": 64,
+                                             "policy_kwargs": "dict(no_such_argument=1)"}},
                             {"controller": "TSMC+DOB"}])
 
 
@@ -434,6 +480,14 @@ def test_interrupted_sweep_resumes_without_rerunning_and_reports_a_failed_trial(
         if first[key]["status"] == "completed":
             assert status[key].info["started"] == float(first[key]["started"])
     # the failure is reported with its error, and the trial after it ran
-    assert "NoSuchPolicy" in status["broken__Track__paper__s0"].error
-    assert "NoSuchPolicy" in (out / "report.md").read_text()
+    assert "no_such_argument" in status["broken__Track__paper__s0"].error
+    assert "no_such_argument" in (out / "report.md").read_text()
     assert len(_read_csv(out / "trials.csv")) == 3 * 2
+
+    # --retry-failed runs the failed trial again (it fails again, reported with its error); the finished trials
+    # are kept as they are, their folders untouched
+    folders = {k: (out / "trials" / k / "trial.json").read_bytes() for k in status if status[k].status == "completed"}
+    again = run_sweep(spec_file, out=out, resume=True, retry_failed=True, verbose=0)
+    assert [t.status for t in again.trials] == ["completed", "completed", "failed", "completed"]
+    assert "no_such_argument" in {t.trial.key: t for t in again.trials}["broken__Track__paper__s0"].error
+    assert {k: (out / "trials" / k / "trial.json").read_bytes() for k in folders} == folders

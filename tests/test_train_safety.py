@@ -15,11 +15,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from stable_baselines3 import PPO, SAC
+from stable_baselines3 import SAC
 from stable_baselines3.common.callbacks import BaseCallback
 
 import agents.pretrained
 from agents import cli
+from agents.model_file import load_algorithm
+from agents.runs import load_replay_buffer, read_vec_normalize
 from agents.train import (EXPORT_FILES, TRAIN_SEED_BASE, TrainingInterrupted, check_export, export_policy,
                           make_run_dir, plan_run, train)
 from agents.vec_env import UWManipSB3VecEnv
@@ -120,7 +122,8 @@ def test_export_refuses_a_folder_it_did_not_write_even_with_overwrite(tmp_path, 
 def _fake_export(folder: Path, env_id=ENV, name="ppo", with_rms=True) -> None:
     folder.mkdir()
     (folder / "model.zip").write_bytes(b"old model")
-    (folder / "policy.json").write_text(json.dumps({"algo": "ppo", "env_id": env_id, "name": name}))
+    (folder / "policy.json").write_text(json.dumps({"algo": "ppo", "residual": None, "clip_obs": 10.0,
+                                                    "epsilon": 1e-8, "env_id": env_id, "name": name}))
     if with_rms:
         (folder / "obs_rms.npz").write_bytes(b"old stats")
 
@@ -181,14 +184,11 @@ def test_ctrl_c_saves_the_run_and_resume_completes_it_ppo(tmp_path):
     assert meta["segments"][0]["discarded_timesteps"] > 0
     for f in ("model.zip", "obs_rms.npz", "policy.json"):
         assert (run / "final" / f).is_file()
-    assert (run / "checkpoint" / "model.zip").is_file() and (run / "checkpoint" / "vecnormalize.pkl").is_file()
-    before = PPO.load(run / "checkpoint" / "model.zip", device="cpu")
+    assert (run / "checkpoint" / "model.zip").is_file() and (run / "checkpoint" / "vecnormalize.npz").is_file()
+    before = load_algorithm(run / "checkpoint" / "model.zip", "ppo")
     assert before.num_timesteps == 256
     steps_before = _adam_steps(before)
-    import pickle
-
-    with open(run / "checkpoint" / "vecnormalize.pkl", "rb") as f:
-        count_before = pickle.load(f).obs_rms.count
+    count_before = read_vec_normalize(run / "checkpoint" / "vecnormalize.npz")["obs"][2]
     history_before = meta["eval_history"]
 
     again = train(resume=run, progress=False, command="resume")
@@ -201,12 +201,12 @@ def test_ctrl_c_saves_the_run_and_resume_completes_it_ppo(tmp_path):
     assert meta["eval_history"][:len(history_before)] == history_before
     steps = [h["timesteps"] for h in meta["eval_history"]]
     assert steps == sorted(set(steps)) and steps[-1] == 1024
-    after = PPO.load(run / "checkpoint" / "model.zip", device="cpu")
+    after = load_algorithm(run / "checkpoint" / "model.zip", "ppo")
     assert after.num_timesteps == 1024
     # the optimiser continued: 2 mini-batches per rollout, 8 rollouts in all (not 6 from a fresh Adam)
     assert steps_before == 4 and _adam_steps(after) == 16
-    with open(run / "checkpoint" / "vecnormalize.pkl", "rb") as f:
-        assert pickle.load(f).obs_rms.count > count_before + (1024 - 256) - 1   # statistics continued
+    count_after = read_vec_normalize(run / "checkpoint" / "vecnormalize.npz")["obs"][2]
+    assert count_after > count_before + (1024 - 256) - 1                       # statistics continued
     with pytest.raises(ValueError, match="already has 1024 steps"):
         train(resume=run, progress=False)
 
@@ -217,8 +217,8 @@ def test_keyboard_interrupt_and_resume_keep_the_sac_replay_buffer(tmp_path):
     run = exc.value.run
     meta = _meta(run)
     assert meta["status"] == "interrupted" and meta["timesteps"] == 200
-    before = SAC.load(run / "checkpoint" / "model.zip", device="cpu")
-    before.load_replay_buffer(run / "checkpoint" / "replay_buffer.pkl")
+    before = SAC.load(run / "checkpoint" / "model.zip", device="cpu")       # (files this test wrote)
+    load_replay_buffer(before.replay_buffer, run / "checkpoint" / "replay_buffer.npz")
     stored = before.replay_buffer.size() * 4
     assert stored >= 196                     # the step the interruption came in may be missing
 
@@ -226,7 +226,7 @@ def test_keyboard_interrupt_and_resume_keep_the_sac_replay_buffer(tmp_path):
     meta = _meta(run)
     assert meta["status"] == "completed" and meta["timesteps"] == 400
     after = SAC.load(run / "checkpoint" / "model.zip", device="cpu")
-    after.load_replay_buffer(run / "checkpoint" / "replay_buffer.pkl")
+    load_replay_buffer(after.replay_buffer, run / "checkpoint" / "replay_buffer.npz")
     assert after.replay_buffer.size() * 4 == stored + 200, "the replay buffer continued, it was not reset"
     np.testing.assert_array_equal(after.replay_buffer.observations[:stored // 4],
                                   before.replay_buffer.observations[:stored // 4])

@@ -10,7 +10,7 @@ __version__ = "0.1.0"
 from uwmanip_gym._numba_cache import announce_first_compile, ensure_numba_cache  # noqa: E402  (no kernels)
 
 ensure_numba_cache()                         # before any module below decorates a kernel
-announce_first_compile()                     # a cold cache compiles for 15-20 s: say so, once
+announce_first_compile()                     # a cold cache compiles for 20-30 s: say so, once
 
 from uwmanip_gym._kernel_stamp import install as _install_kernel_stamp  # noqa: E402
 

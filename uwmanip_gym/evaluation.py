@@ -142,6 +142,17 @@ class Evaluation:
 
     episodes: list[EpisodeResult]
 
+    def __post_init__(self):
+        # an episode held twice would count twice: the summary's episode count doubles and its confidence
+        # intervals narrow by sqrt(2) for nothing
+        seen: set[tuple[str, str, int]] = set()
+        for e in self.episodes:
+            key = (e.policy, e.env_id, e.seed)
+            if key in seen:
+                raise ValueError(f"episode {key} (policy, env id, seed) is there twice: it would count twice in "
+                                 "the summary")
+            seen.add(key)
+
     @property
     def policies(self) -> list[str]:
         return list(dict.fromkeys(e.policy for e in self.episodes))
@@ -246,8 +257,8 @@ def evaluate(policies: Mapping[str, Any], env_ids: str | Iterable[str], seeds: I
     Args:
         policies: name -> policy (with ``predict``) or factory ``env -> policy`` (called with a single env of
             the env id, whose design data it may read).
-        env_ids: one or several registered ids.
-        seeds: the episodes' seeds; every policy meets exactly these episodes.
+        env_ids: one or several registered ids, each once.
+        seeds: the episodes' seeds, each once; every policy meets exactly these episodes.
         env_kwargs: keyword arguments for ``gym.make`` (e.g. ``disturbance="rough"``).
         keep_traces: keep the time series (for figures): True for every episode, False for none, or the seeds
             whose episodes keep them (memory then stays flat in the number of seeds).
@@ -257,6 +268,8 @@ def evaluate(policies: Mapping[str, Any], env_ids: str | Iterable[str], seeds: I
         batched: None to decide per policy, False to run every episode in the single env (the reference path).
     """
     env_ids = [env_ids] if isinstance(env_ids, str) else list(env_ids)
+    if len(set(env_ids)) != len(env_ids):           # each would run (and count) twice
+        raise ValueError(f"env ids must be distinct, got {env_ids}")
     seeds = [_seed(s) for s in seeds]
     if len(set(seeds)) != len(seeds):
         raise ValueError(f"seeds must be distinct, got {seeds}")

@@ -9,7 +9,8 @@
   for every metric the mean and the interquartile mean with 95% percentile-bootstrap intervals over training
   seeds and evaluation seeds (:mod:`uwmanip_gym.statistics`);
 * ``report.md``; ``fig_curves_<env>.png``, ``fig_final_<env>.png`` and, for each grid,
-  ``fig_grid_<env>_<grid>.png``.
+  ``fig_grid_<env>_<grid>.png``; ``figures.json``, the figures written with their SHA-256 (a later report into
+  the folder removes those it does not draw again, if they are unchanged).
 
 Diverged episodes are counted (``diverged`` and ``diverged_share``) and drawn, never dropped; their metrics
 enter the statistics like any other episode's (the IQM is robust to a few of them).
@@ -29,6 +30,7 @@ __all__ = ["HEADLINE", "cell_statistics", "plot_grid", "summary_rows", "write_re
 
 HEADLINE = ("joint_rmse", "task_rmse", "return")        # the report's table
 ESTIMATES = ("mean", "iqm")
+FIGURES_RECORD = "figures.json"                           # the figures this folder's report drew, by SHA-256
 
 
 def _metrics() -> list[str]:
@@ -313,7 +315,8 @@ def _figures(out: Path, spec, outcomes, summary) -> list[str]:
 # ---- all of it ----------------------------------------------------------------------------------------------
 def write_report(out: str | Path, spec, outcomes, figures: bool = True) -> list[dict]:
     """Write every file of the module docstring into ``out``; returns the summary rows."""
-    from uwmanip_gym.atomic import atomic_write_csv, atomic_write_text
+    from agents.written_files import recorded_files, remove_unchanged, sha256_of
+    from uwmanip_gym.atomic import atomic_write_csv, atomic_write_json, atomic_write_text
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -343,6 +346,11 @@ def write_report(out: str | Path, spec, outcomes, figures: bool = True) -> list[
                                                          "torque_fluctuation"])
     summary = summary_rows(outcomes, spec.bootstrap_resamples, spec.bootstrap_seed, spec.confidence)
     atomic_write_csv(out / "summary.csv", summary, list(summary[0]) if summary else ["policy", "env_id", "disturbance"])
+    earlier = recorded_files(out / FIGURES_RECORD)
     names = _figures(out, spec, outcomes, summary) if figures and summary else []
+    written = {name: sha256_of(out / name) for name in names}
+    # figures of an earlier report into this folder that this one does not draw (a resume without figures)
+    remove_unchanged(out, {name: digest for name, digest in earlier.items() if name not in written})
+    atomic_write_json(out / FIGURES_RECORD, {"figures": written})
     atomic_write_text(out / "report.md", _report_md(spec, outcomes, summary, names, spec.confidence) + "\n")
     return summary
