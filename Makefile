@@ -21,8 +21,9 @@ venv: $(VENV)/.installed
 run: venv
 	$(BIN)/uwmanip compare
 
+# the suite on every CPU (-n auto: a worker per CPU, at most 4; worksteal: an idle worker takes queued tests)
 test: venv
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n auto --maxprocesses 4 --dist worksteal
 
 bench: venv
 	$(BIN)/python benchmarks/bench_speed.py
