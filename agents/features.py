@@ -55,8 +55,9 @@ def task_scaled_features(obs: np.ndarray, layout: ObsLayout, obs_scale: float = 
     (..., size + 9); every entry is bounded by the observation's range times obs_scale, or by 1."""
     obs = np.asarray(obs, dtype=np.float32)
     e, edot = _errors(obs, layout)
-    return np.concatenate([obs * np.float32(obs_scale), _tanh32(e / np.float32(e_fine)),
-                           _tanh32(e / np.float32(e_coarse)), _tanh32(edot / np.float32(rate_scale))], axis=-1)
+    scaled = np.concatenate([e / np.float32(e_fine), e / np.float32(e_coarse), edot / np.float32(rate_scale)],
+                            axis=-1)
+    return np.concatenate([obs * np.float32(obs_scale), _tanh32(scaled)], axis=-1)     # one call: it runs per step
 
 
 def _tanh32(x: np.ndarray) -> np.ndarray:

@@ -69,6 +69,7 @@ def test_special_values():
     assert math.isnan(pm.log(-1.0)) and math.isnan(pm.acos(1.5)) and math.isnan(pm.exp(math.nan))
     assert pm.acos(1.0) == 0.0 and pm.acos(-1.0) == math.pi and pm.tanh(-30.0) == -1.0
     assert pm.power(0.0, 0.5) == 0.0 and pm.power(4.0, 0.5) == 2.0
+    assert pm.power(0.0, 0.0) == 1.0 and pm.power(math.nan, 0.0) == 1.0 and pm.power(0.0, -1.0) == math.inf
 
 
 def test_array_forms_equal_the_scalar_kernels_and_keep_shapes():

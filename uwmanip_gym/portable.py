@@ -342,8 +342,10 @@ def tanh(x):
 
 @njit(cache=True)
 def power(x, y):
-    """x^y = e^(y log x) for x > 0 (0 at x = 0 for y > 0; NaN for x < 0). Its relative error grows with
-    |y log x| (about that many ulp), enough for the controllers' fractional powers."""
+    """x^y = e^(y log x) for x > 0 (1 for y = 0, 0 at x = 0 for y > 0; NaN for x < 0). Its relative error grows
+    with |y log x| (about that many ulp), enough for the controllers' fractional powers."""
+    if y == 0.0:
+        return 1.0
     if x == 0.0 and y > 0.0:
         return 0.0
     return exp(y * log(x))
