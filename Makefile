@@ -21,8 +21,10 @@ venv: $(VENV)/.installed
 run: venv
 	$(BIN)/uwmanip compare
 
-# the suite on every CPU (-n auto: a worker per CPU, at most 4; worksteal: an idle worker takes queued tests)
+# the layers first (import-linter, the contracts in pyproject.toml), then the suite on every CPU (-n auto: a worker
+# per CPU, at most 4; worksteal: an idle worker takes queued tests)
 test: venv
+	$(BIN)/lint-imports --no-cache --no-logo
 	$(BIN)/python -m pytest -q -n auto --maxprocesses 4 --dist worksteal
 
 bench: venv

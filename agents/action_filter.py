@@ -8,11 +8,11 @@ memoryless MLP lacks, and a noisy u_k reaches the torque attenuated (white noise
 its step-to-step change by more). The price is lag: a step of u reaches 1 - 1/e of its height after about
 1/alpha control periods.
 
-:class:`agents.vec_wrappers.LowPassActionVecEnv` applies it in training (outermost but for VecMonitor and
-VecNormalize, so that the training reward and a residual controller see the executed action);
-:class:`LowPassActionWrapper` is the single-env version for rl-zoo3's ``env_wrapper``
-(``{agents.action_filter.LowPassActionWrapper: {alpha: 0.3}}``);
-:class:`LowPass` is the state both use and what :class:`agents.policy.AgentPolicy` keeps per row when it acts.
+:class:`LowPass` is the filter's state per row and a stage of the agent's pipeline (agents/stage.py,
+``{"stage": "low_pass", "alpha": 0.3}`` in policy.json, after the features and before the normalisation): the
+training wrapper (agents.vec_wrappers.PipelineVecEnv, so that the training reward sees the executed action) and
+:class:`agents.policy.AgentPolicy` run it alike; :class:`LowPassActionWrapper` is the single-env version for
+rl-zoo3's ``env_wrapper`` (``{agents.action_filter.LowPassActionWrapper: {alpha: 0.3}}``).
 """
 
 from __future__ import annotations
@@ -24,9 +24,12 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from baselines.controller import episode_starts
+from agents.stage import Stage, StageWrapper
+from uwmanip_gym.policy import episode_starts
 
 __all__ = ["LowPass", "LowPassActionWrapper", "check_alpha"]
+
+WRAPPER = "agents.action_filter.LowPassActionWrapper"
 
 
 def check_alpha(alpha: Any) -> float:
@@ -46,8 +49,14 @@ def _space(space: spaces.Box) -> spaces.Box:
     return spaces.Box(low, high, dtype=np.float32)
 
 
-class LowPass:
-    """The filter state of a batch of rows: ``previous`` (rows x 3), zero for a row whose episode starts."""
+class LowPass(Stage):
+    """The filter state of a batch of rows: ``previous`` (rows x 3), zero for a row whose episode starts. As a
+    stage the network input gets ``previous`` appended and the network's action is filtered on its way to the
+    arm."""
+
+    key = "low_pass"
+    wrapper_names = (WRAPPER,)
+    excludes = {"residual": "the low-pass action filters a plain agent's action, not a residual agent's"}
 
     def __init__(self, alpha: float):
         self.alpha = check_alpha(alpha)
@@ -69,21 +78,53 @@ class LowPass:
         self.previous = self.previous + self.alpha * (u - self.previous)
         return self.previous.copy()
 
+    # ---- the pipeline's stage ---------------------------------------------------------------------------------
+    def width(self, n: int) -> int:
+        return n + 3
 
-class LowPassActionWrapper(gym.Wrapper):
+    def input_width(self, n: int) -> int | None:
+        return n - 3
+
+    def space(self, space: spaces.Box) -> spaces.Box:
+        return _space(space)
+
+    def describe(self) -> str:
+        return " + 3 (the previous low-pass action)"
+
+    def observation(self, x, obs, starts, ended=None):
+        if ended is not None:                 # the ending episodes' last input: their filter before it restarts
+            ended.x = _with_previous(ended.x, self.previous)
+        return _with_previous(x, self.start(np.shape(x)[0], starts))
+
+    def action(self, action):
+        return self.apply(action).astype(np.float32)
+
+    @classmethod
+    def check(cls, spec):
+        unknown = sorted(set(spec) - {"stage", "alpha"})
+        if unknown:
+            raise ValueError(f"{WRAPPER}: unknown arguments {unknown}; known: ['alpha']")
+        return {"stage": cls.key, "alpha": check_alpha(spec.get("alpha", 0.3))}
+
+    @classmethod
+    def from_json(cls, spec, env=None, arrays=None) -> "LowPass":
+        return cls(cls.check(spec)["alpha"])
+
+    def to_json(self):
+        return {"stage": self.key, "alpha": self.alpha}
+
+    @classmethod
+    def from_config(cls, config):
+        wrappers = config.wrappers()
+        return cls.check(dict(wrappers[WRAPPER])) if WRAPPER in wrappers else None
+
+
+class LowPassActionWrapper(StageWrapper):
     """One env with the low-pass action; its observation has the previous executed action appended."""
 
     def __init__(self, env: gym.Env, alpha: float = 0.3):
-        super().__init__(env)
-        self.filter = LowPass(alpha)
-        self.observation_space = _space(env.observation_space)
+        super().__init__(env, [LowPass(alpha)])
 
-    def reset(self, **kwargs):
-        obs, info = self.env.reset(**kwargs)
-        self.filter.reset(1)
-        return _with_previous(obs, self.filter.previous[0]), info
-
-    def step(self, action):
-        a = self.filter.apply(np.asarray(action).reshape(1, 3))[0]
-        obs, reward, terminated, truncated, info = self.env.step(a.astype(np.float32))
-        return _with_previous(obs, self.filter.previous[0]), reward, terminated, truncated, info
+    @property
+    def filter(self) -> LowPass:
+        return self.pipeline.stages[0]

@@ -28,7 +28,7 @@ from numba import njit
 
 from uwmanip_gym import portable as pm
 
-__all__ = ["ACTIVATIONS", "ACTOR_FILE", "MLPActor", "file_sha256"]
+__all__ = ["ACTIVATIONS", "ACTOR_FILE", "MLPActor", "double_precision", "file_sha256"]
 
 ACTOR_FILE = "actor.npz"
 FORMAT = 1
@@ -39,6 +39,29 @@ _AGREEMENT = 1e-12                               # max |numpy - torch| of an act
 
 def file_sha256(path: str | Path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def _to_double(module, inputs):
+    return tuple(x.double() for x in inputs)
+
+
+def double_precision(policy):
+    """A float64 copy of an SB3 policy, in evaluation mode (imports torch). SB3 casts observations to float32
+    before the features extractor; a hook on every extractor casts them back (exactly: they are float32 values)."""
+    import torch as th
+    from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+
+    # rebuilt from its constructor and weights, as SB3's own BasePolicy.load does (a deepcopy fails right after
+    # training: the policy then holds non-leaf tensors of its last action distribution)
+    with th.random.fork_rng(devices=[]):          # the constructor draws initial weights: leave the user's
+        policy64 = type(policy)(**policy._get_constructor_parameters())   # torch generator where it was
+    policy64.load_state_dict(policy.state_dict())
+    policy64 = policy64.double()
+    for module in policy64.modules():
+        if isinstance(module, BaseFeaturesExtractor):
+            module.register_forward_pre_hook(_to_double)
+    policy64.set_training_mode(False)
+    return policy64
 
 
 def _affine(x, WT, b):
@@ -237,8 +260,6 @@ class MLPActor:
 
     def _agrees_with(self, policy) -> bool:
         import torch as th
-
-        from agents.policy import double_precision
 
         net = double_precision(policy)
         rng = np.random.default_rng(0)

@@ -20,15 +20,14 @@ __all__ = ["CONFIG_TYPES", "HYPERPARAMS_DIR", "PPOConfig", "SACConfig", "TD3Conf
            "load_config"]
 
 HYPERPARAMS_DIR = Path(__file__).parent / "hyperparams"
-RESIDUAL_WRAPPER = "agents.residual.ResidualWrapper"
-FEATURES_WRAPPER = "agents.features.ErrorFeaturesWrapper"
-TASK_FEATURES_WRAPPER = "agents.features.TaskScaledFeaturesWrapper"
 REWARD_WRAPPER = "agents.rewards.TrainingRewardWrapper"
-LOWPASS_WRAPPER = "agents.action_filter.LowPassActionWrapper"
-OBSERVER_WRAPPER = "agents.observer_input.TaskScaledObserverWrapper"
-KNOWN_WRAPPERS = (RESIDUAL_WRAPPER, FEATURES_WRAPPER, TASK_FEATURES_WRAPPER, REWARD_WRAPPER, LOWPASS_WRAPPER,
-                  OBSERVER_WRAPPER)
-OBSERVER_KWARGS = ("alpha", "scale")
+
+
+def known_wrappers() -> tuple[str, ...]:
+    """The env_wrapper names this trainer knows: the training reward's and the stages' (agents/pipeline.py)."""
+    from agents.pipeline import wrapper_names
+
+    return (*wrapper_names(), REWARD_WRAPPER)
 
 
 @dataclass(frozen=True)
@@ -42,15 +41,15 @@ class TrainConfig:
         normalize: VecNormalize: False, True, or an rl-zoo3 string such as "dict(norm_obs=True, norm_reward=False)".
         policy_kwargs: an rl-zoo3 string such as "dict(net_arch=[64, 64])".
         env_wrapper: rl-zoo3 wrapper spec (a name, a {name: kwargs} dict, or a list of them); known here:
-            ``agents.residual.ResidualWrapper`` (kwargs controller, scale),
-            ``agents.features.ErrorFeaturesWrapper`` (no kwargs) or
+            ``agents.rewards.TrainingRewardWrapper`` (kwargs: agents.rewards.TrainingReward's) and the wrappers
+            of the agent's input stages (agents/pipeline.py's STAGES: ``agents.residual.ResidualWrapper``
+            (kwargs controller, scale), ``agents.features.ErrorFeaturesWrapper`` (no kwargs) or
             ``agents.features.TaskScaledFeaturesWrapper`` (kwargs: the scales of agents.features.FeatureMap),
-            ``agents.rewards.TrainingRewardWrapper`` (kwargs: agents.rewards.TrainingReward's) and
             ``agents.action_filter.LowPassActionWrapper`` (kwarg alpha) and
             ``agents.observer_input.TaskScaledObserverWrapper`` (the task-scaled features and the disturbance
-            observer's estimate; kwargs alpha, scale and the FeatureMap's scales).
-        frame_stack: the network sees the last this many inputs (SB3's VecFrameStack after VecNormalize, as
-            rl-zoo3 stacks; agents/frame_stack.py); None or 1 for the current one only.
+            observer's estimate; kwargs alpha, scale and the FeatureMap's scales)).
+        frame_stack: the network sees the last this many inputs (the frame stack stage after the
+            normalisation, as rl-zoo3 stacks; agents/frame_stack.py); None or 1 for the current one only.
     """
 
     n_timesteps: int
@@ -90,69 +89,22 @@ class TrainConfig:
                                  f"name, got {spec!r}: list several wrappers one per '- ' line (check the "
                                  "indentation)")
             name, kwargs = (spec, {}) if isinstance(spec, str) else next(iter(spec.items()))
-            if name not in KNOWN_WRAPPERS:
-                raise ValueError(f"unsupported env_wrapper {name!r}; known: {list(KNOWN_WRAPPERS)}")
+            if name not in known_wrappers():
+                raise ValueError(f"unsupported env_wrapper {name!r}; known: {list(known_wrappers())}")
             out[name] = dict(kwargs or {})
-        if LOWPASS_WRAPPER in out and RESIDUAL_WRAPPER in out:
-            raise ValueError(f"env_wrapper: {LOWPASS_WRAPPER} filters a plain agent's action; it does not go with "
-                             f"{RESIDUAL_WRAPPER}")
-        maps = [w for w in (FEATURES_WRAPPER, TASK_FEATURES_WRAPPER, OBSERVER_WRAPPER) if w in out]
-        if len(maps) > 1:
-            raise ValueError(f"env_wrapper: {' and '.join(maps)} are feature maps; give one")
-        if OBSERVER_WRAPPER in out and RESIDUAL_WRAPPER in out:
-            raise ValueError(f"env_wrapper: {OBSERVER_WRAPPER} needs the executed action, which a residual agent "
-                             f"does not choose alone; it does not go with {RESIDUAL_WRAPPER}")
         return out
 
-    def residual(self) -> dict[str, Any] | None:
-        """The residual wrapper's arguments (controller, scale), or None."""
-        return self.wrappers().get(RESIDUAL_WRAPPER)
+    def pipeline_specs(self) -> list[dict[str, Any]]:
+        """The agent's input stages this config asks for (agents/pipeline.py: their policy.json entries, in the
+        pipeline's order, each stage reading its part of the config); ValueError for bad arguments or stages
+        that do not go together."""
+        from agents.pipeline import specs_from_config
 
-    def feature_map(self):
-        """The agents.features.FeatureMap the agent sees, or None for the raw observation."""
-        from agents.features import FeatureMap
+        return specs_from_config(self)
 
-        wrappers = self.wrappers()
-        if FEATURES_WRAPPER in wrappers:
-            if wrappers[FEATURES_WRAPPER]:
-                raise ValueError(f"{FEATURES_WRAPPER} takes no arguments, got {wrappers[FEATURES_WRAPPER]}")
-            return FeatureMap()
-        if TASK_FEATURES_WRAPPER in wrappers:
-            return FeatureMap("task_scaled", **wrappers[TASK_FEATURES_WRAPPER])
-        if OBSERVER_WRAPPER in wrappers:
-            return FeatureMap("task_scaled", **{k: v for k, v in wrappers[OBSERVER_WRAPPER].items()
-                                                if k not in OBSERVER_KWARGS})
-        return None
-
-    def observer(self) -> dict[str, float] | None:
-        """The disturbance observer input's arguments {alpha, scale} (agents/observer_input.py), or None."""
-        from agents.features import check_positive
-
-        wrappers = self.wrappers()
-        if OBSERVER_WRAPPER not in wrappers:
-            return None
-        kwargs = wrappers[OBSERVER_WRAPPER]
-        return {k: check_positive(f"observer {k}", kwargs.get(k, default))
-                for k, default in (("alpha", 2.0), ("scale", 0.05))}
-
-    def action_filter(self) -> float | None:
-        """The low-pass action's alpha (agents/action_filter.py), or None without the filter."""
-        from agents.action_filter import check_alpha
-
-        wrappers = self.wrappers()
-        if LOWPASS_WRAPPER not in wrappers:
-            return None
-        kwargs = dict(wrappers[LOWPASS_WRAPPER])
-        unknown = sorted(set(kwargs) - {"alpha"})
-        if unknown:
-            raise ValueError(f"{LOWPASS_WRAPPER}: unknown arguments {unknown}; known: ['alpha']")
-        return check_alpha(kwargs.get("alpha", 0.3))
-
-    def stacked_frames(self) -> int:
-        """How many inputs the network sees side by side (1: the current one)."""
-        from agents.frame_stack import check_frames
-
-        return 1 if self.frame_stack is None else check_frames(self.frame_stack)
+    def stage(self, key: str) -> dict[str, Any] | None:
+        """The entry of the stage ``key`` ("features", "residual", "frame_stack", ...), or None."""
+        return next((s for s in self.pipeline_specs() if s["stage"] == key), None)
 
     def training_reward(self):
         """The agents.rewards.TrainingReward the agent trains on, or None for the env's reward."""
@@ -386,7 +338,8 @@ def _check_policy_kwargs(kwargs: dict[str, Any]) -> None:
 
 
 def load_config(algo: str, env_id: str, path: str | Path | None = None) -> TrainConfig:
-    """The hyperparameters of ``algo`` for ``env_id`` from ``path`` (default ``hyperparams/<algo>.yml``).
+    """The hyperparameters of ``algo`` for ``env_id`` from ``path`` (default ``hyperparams/<algo>.yml``): its own
+    section, or for a task whose registry entry names ``hyperparams``, that env id's section when it has none.
 
     Raises:
         ValueError: unknown algorithm, env id missing from the file, or keys that are not fields.
@@ -403,11 +356,19 @@ def load_config(algo: str, env_id: str, path: str | Path | None = None) -> Train
         raise ValueError(f"{path} is not readable YAML: {exc}") from None
     if not isinstance(data, dict):
         raise ValueError(f"{path} must map env ids to hyperparameters, got {type(data).__name__}")
-    if env_id not in data:
-        raise ValueError(f"{path} has no hyperparameters for {env_id!r}; it has {sorted(map(str, data))}")
-    if not isinstance(data[env_id], dict):
-        raise ValueError(f"{path} [{env_id}] must be a mapping of hyperparameters, got {data[env_id]!r}")
-    entry = dict(data[env_id])
+    section = env_id
+    if env_id not in data:                     # a task may borrow another's section (its registry entry says so)
+        from uwmanip_gym import registry
+
+        borrowed = registry.task(env_id).hyperparams if env_id in registry.env_ids() else None
+        if borrowed is None or borrowed not in data:
+            raise ValueError(f"{path} has no hyperparameters for {env_id!r}"
+                             + (f" nor for {borrowed!r}, whose it uses" if borrowed else "")
+                             + f"; it has {sorted(map(str, data))}")
+        section = borrowed
+    if not isinstance(data[section], dict):
+        raise ValueError(f"{path} [{section}] must be a mapping of hyperparameters, got {data[section]!r}")
+    entry = dict(data[section])
     cls = CONFIG_TYPES[algo]
     hints = typing.get_type_hints(cls)
     known = {f.name for f in fields(cls)}
@@ -422,16 +383,10 @@ def load_config(algo: str, env_id: str, path: str | Path | None = None) -> Train
         check_values(config)
     except ValueError as exc:
         raise ValueError(f"{path} [{env_id}]: {exc}") from None
-    try:                                   # the wrappers' arguments are checked now, not when training starts
-        config.feature_map()
+    try:                                   # the stages' arguments are checked now, not when training starts
         config.training_reward()
-        config.action_filter()
-        config.observer()
+        config.pipeline_specs()
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"{path} [{env_id}]: env_wrapper: {exc}") from None
-    try:
-        config.stacked_frames()
-    except ValueError as exc:
         raise ValueError(f"{path} [{env_id}]: {exc}") from None
     return config
 

@@ -15,10 +15,13 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
+from agents.pipeline import stage_files
+
 __all__ = ["EXPORT_FILES", "check_export", "export_policy"]
 
-# What an exported agent folder holds; export replaces these files and nothing else.
-EXPORT_FILES = ("model.zip", "actor.npz", "obs_rms.npz", "policy.json")
+# What an exported agent folder holds (the stages' files: agents/pipeline.py); export replaces these files and
+# nothing else.
+EXPORT_FILES = ("model.zip", "actor.npz", *stage_files(), "policy.json")
 EXPORT_NAME = re.compile(r"[a-z0-9][a-z0-9_]*")
 
 
@@ -48,7 +51,8 @@ def check_export(name: Any, overwrite: bool = False, key: tuple[str, str] | None
 
     Export writes only ``agents/pretrained/NAME`` with NAME of lower-case letters, digits and "_" (no path).
     An existing NAME is replaced only with ``overwrite`` and only if export wrote it (it holds nothing but
-    model.zip, actor.npz, obs_rms.npz and policy.json); then only those files are replaced.
+    EXPORT_FILES: model.zip, actor.npz, the stages' files (obs_rms.npz) and policy.json); then only those files
+    are replaced.
 
     Args:
         name: the folder name.

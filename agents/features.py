@@ -26,10 +26,11 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from agents.stage import Stage, StageWrapper
 from uwmanip_gym import ObsLayout
 from uwmanip_gym import portable as pm
 
-__all__ = ["FEATURE_KINDS", "ErrorFeaturesWrapper", "FeatureMap", "TaskScaledFeaturesWrapper",
+__all__ = ["FEATURE_KINDS", "ErrorFeaturesWrapper", "FeatureMap", "Features", "TaskScaledFeaturesWrapper",
            "error_features", "task_scaled_features"]
 
 FEATURE_KINDS = ("errors", "task_scaled")
@@ -127,24 +128,98 @@ class FeatureMap:
         return spaces.Box(low, -low, dtype=np.float32)
 
 
-class ErrorFeaturesWrapper(gym.ObservationWrapper):
+ERRORS_WRAPPER = "agents.features.ErrorFeaturesWrapper"
+TASK_SCALED_WRAPPER = "agents.features.TaskScaledFeaturesWrapper"
+# the observer input's wrapper is the task-scaled features and the observer's estimate (agents/observer_input.py)
+OBSERVER_WRAPPER = "agents.observer_input.TaskScaledObserverWrapper"
+OBSERVER_KWARGS = ("alpha", "scale")
+
+
+class Features(Stage):
+    """The feature map as a stage of the agent's pipeline (agents/stage.py): the network sees map(obs), computed
+    from the env's observation with its layout, in place of the observation.
+
+    Args:
+        features: the :class:`FeatureMap`.
+        layout: the env's observation layout.
+
+    policy.json: ``{"stage": "features", "kind": "task_scaled", "obs_scale": 0.5, "e_fine": 0.01, ...}`` (the
+    FeatureMap's fields; ``{"stage": "features", "kind": "errors"}`` for the error features).
+    """
+
+    key = "features"
+    wrapper_names = (ERRORS_WRAPPER, TASK_SCALED_WRAPPER)
+
+    def __init__(self, features: FeatureMap, layout: ObsLayout):
+        self.features = features
+        self.layout = layout
+
+    def width(self, n: int) -> int:
+        return n + self.features.extra()
+
+    def input_width(self, n: int) -> int | None:
+        return n - self.features.extra()
+
+    def check_input(self, n: int) -> None:
+        if n != self.layout.size:
+            raise ValueError(f"the {self.features.kind} features take the env's observation of {self.layout.size} "
+                             f"values, got {n}")
+
+    def space(self, space: spaces.Box) -> spaces.Box:
+        return self.features.space(self.layout)
+
+    def describe(self) -> str:
+        return f" + {self.features.extra()} ({self.features.kind} features)"
+
+    def observation(self, x, obs, starts, ended=None):
+        if ended is not None:
+            ended.x = self.features(ended.obs, self.layout)
+        return self.features(obs, self.layout)
+
+    @classmethod
+    def check(cls, spec: dict[str, Any]) -> dict[str, Any]:
+        features = FeatureMap.from_json({k: v for k, v in spec.items() if k != "stage"})
+        return {"stage": cls.key, **({"kind": "errors"} if features.kind == "errors" else dataclasses.asdict(features))}
+
+    @classmethod
+    def from_json(cls, spec, env=None, arrays=None) -> "Features":
+        features = FeatureMap(**{k: v for k, v in cls.check(spec).items() if k != "stage"})
+        layout = getattr(getattr(env, "unwrapped", env), "obs_layout", None)
+        if layout is None:
+            raise ValueError("the agent's features need the env's observation layout (env=env)")
+        return cls(features, layout)
+
+    def to_json(self) -> dict[str, Any]:
+        return self.check(dataclasses.asdict(self.features))
+
+    @classmethod
+    def from_config(cls, config) -> dict[str, Any] | None:
+        wrappers = config.wrappers()
+        maps = [w for w in (ERRORS_WRAPPER, TASK_SCALED_WRAPPER, OBSERVER_WRAPPER) if w in wrappers]
+        if len(maps) > 1:
+            raise ValueError(f"{' and '.join(maps)} are feature maps; give one")
+        if not maps:
+            return None
+        kwargs = wrappers[maps[0]]
+        if maps[0] == ERRORS_WRAPPER:
+            if kwargs:
+                raise ValueError(f"{ERRORS_WRAPPER} takes no arguments, got {kwargs}")
+            return cls.check({"kind": "errors"})
+        if maps[0] == OBSERVER_WRAPPER:
+            kwargs = {k: v for k, v in kwargs.items() if k not in OBSERVER_KWARGS}
+        return cls.check({"kind": "task_scaled", **kwargs})
+
+
+class ErrorFeaturesWrapper(StageWrapper):
     """The single-env version (for rl-zoo3's ``env_wrapper``): observations with the tracking errors appended."""
 
-    features = FeatureMap()
-
     def __init__(self, env: gym.Env):
-        super().__init__(env)
-        self.layout = env.unwrapped.obs_layout
-        self.observation_space = self.features.space(self.layout)
-
-    def observation(self, observation):
-        return self.features(observation, self.layout)
+        super().__init__(env, [Features(FeatureMap(), env.unwrapped.obs_layout)])
 
 
-class TaskScaledFeaturesWrapper(ErrorFeaturesWrapper):
+class TaskScaledFeaturesWrapper(StageWrapper):
     """The task-scaled features of one env (rl-zoo3's ``env_wrapper``: ``{agents.features.TaskScaledFeaturesWrapper:
     {e_fine: 0.01}}``); keyword arguments are FeatureMap's scales."""
 
     def __init__(self, env: gym.Env, **scales):
-        self.features = FeatureMap("task_scaled", **scales)
-        super().__init__(env)
+        super().__init__(env, [Features(FeatureMap("task_scaled", **scales), env.unwrapped.obs_layout)])

@@ -32,10 +32,12 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["POLICY_CLASSES", "ModelRecord", "load_algorithm", "load_policy", "read_model", "restore_training"]
+__all__ = ["ALGORITHMS", "POLICY_CLASSES", "ModelRecord", "algorithm", "load_algorithm", "load_policy", "read_model",
+           "restore_training"]
 
+ALGORITHMS = ("ppo", "sac", "td3")
 SERIALIZED = ":serialized:"
-# algo -> (module, class): the MlpPolicy of each algorithm uwmanip trains (agents.policy.ALGORITHMS)
+# algo -> (module, class): the MlpPolicy of each algorithm uwmanip trains (ALGORITHMS)
 POLICY_CLASSES: dict[str, tuple[str, str]] = {
     "ppo": ("stable_baselines3.common.policies", "ActorCriticPolicy"),
     "sac": ("stable_baselines3.sac.policies", "SACPolicy"),
@@ -255,6 +257,16 @@ def read_model(path: str | Path) -> ModelRecord:
     return ModelRecord(path, data, pickled)
 
 
+def algorithm(name: str):
+    """The SB3 algorithm class of ``name`` (one of ALGORITHMS); imports SB3 (and torch) on first use."""
+    from stable_baselines3 import PPO, SAC, TD3
+
+    classes = {"ppo": PPO, "sac": SAC, "td3": TD3}
+    if name not in classes:
+        raise ValueError(f"algo must be one of {list(ALGORITHMS)}, got {name!r}")
+    return classes[name]
+
+
 def _policy_class(algo: str):
     module, name = POLICY_CLASSES[algo]
     return getattr(importlib.import_module(module), name)
@@ -326,8 +338,6 @@ def load_algorithm(path: str | Path, algo: str, train_freq=None):
     """The whole SB3 algorithm of a model.zip (weights, optimiser states, counters, hyperparameters), rebuilt
     without reading any pickle. ``train_freq`` ([n, "step"]) is what an off-policy model stores only as a pickle
     (AgentPolicy.save records it in policy.json)."""
-    from agents.policy import algorithm
-
     record = read_model(path)
     record.check_algo(algo)
     cls = algorithm(algo)

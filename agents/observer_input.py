@@ -9,10 +9,11 @@ default scale 0.05 puts them near [-1, 1]): a controller designer's information 
 true plant.
 
 Its state is per row: :meth:`observe` takes the measurement (a row that starts an episode restarts from
-d_hat = 0), :meth:`applied` the action the arm executed. The training wrapper (agents.vec_wrappers.ErrorFeatures
-with ``observer``) and :class:`agents.policy.AgentPolicy` call them in the same order, so an agent sees at
-evaluation what it saw in training. It needs measured joint rates (not ``encoder_only``) and the executed action
-(so not with a residual agent, whose executed action is the controller's plus its own).
+d_hat = 0), :meth:`applied` the action the arm executed. As a stage of the agent's pipeline (agents/stage.py,
+``{"stage": "observer", "alpha": 2.0, "scale": 0.05}`` in policy.json, after the features) the same class runs in
+the training wrapper (agents.vec_wrappers.PipelineVecEnv) and in :class:`agents.policy.AgentPolicy`, so an agent
+sees at evaluation what it saw in training. It needs measured joint rates (not ``encoder_only``) and the executed
+action (so not with a residual agent, whose executed action is the controller's plus its own).
 """
 
 from __future__ import annotations
@@ -21,12 +22,14 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from agents.features import check_positive
-from baselines.controller import episode_starts
+from agents.features import OBSERVER_WRAPPER, FeatureMap, Features, check_positive
+from agents.stage import Stage, StageWrapper
+from uwmanip_gym.policy import episode_starts
 
 __all__ = ["OBSERVER_EXTRA", "ObserverInput", "TaskScaledObserverWrapper", "observer_space"]
 
 OBSERVER_EXTRA = 3                              # inputs it adds
+DEFAULTS = {"alpha": 2.0, "scale": 0.05}
 
 
 def observer_space(features_space: spaces.Box) -> spaces.Box:
@@ -35,28 +38,37 @@ def observer_space(features_space: spaces.Box) -> spaces.Box:
     return spaces.Box(low, -low, dtype=np.float32)
 
 
-class ObserverInput:
-    """The observer's estimate of a batch of rows, scaled by the torque limits.
+class ObserverInput(Stage):
+    """The observer's estimate of a batch of rows, scaled by the torque limits (a stage of the agent's pipeline:
+    the network input gets the three numbers appended, and the action on its way to the arm is the one the
+    observer is told was applied).
 
     Args:
-        design: the env (``env.unwrapped``) or vector env whose design data it uses: ``nominal_model``, ``dt``,
+        env: the env (``env.unwrapped``) or vector env whose design data it uses: ``nominal_model``, ``dt``,
             ``torque_limits``, ``obs_layout``.
         alpha: the observer's parameter (TSMC+DOB's default: 2.0).
         scale: the input is d_hat / (scale torque_limits).
     """
 
-    def __init__(self, design, alpha: float = 2.0, scale: float = 0.05):
-        design = getattr(design, "unwrapped", design)
+    key = "observer"
+    wrapper_names = (OBSERVER_WRAPPER,)
+    excludes = {"residual": "the observer input needs the executed action, which a residual agent does not choose "
+                            "alone"}
+
+    def __init__(self, env, alpha: float = 2.0, scale: float = 0.05):
+        unwrapped = getattr(env, "unwrapped", env)
+        if unwrapped is None or not hasattr(unwrapped, "nominal_model"):
+            raise ValueError("the observer input needs the env's design data (env=env)")
         self.alpha = check_positive("observer alpha", alpha)
         self.scale = check_positive("observer scale", scale)
-        self.layout = design.obs_layout
+        self.layout = unwrapped.obs_layout
         if self.layout.encoder_only:
             raise ValueError("the observer input needs the measured joint rates: make the env with "
                              "encoder_only=False")
-        self.model = design.nominal_model
-        self.limits = np.asarray(design.torque_limits, dtype=float).reshape(3)
+        self.model = unwrapped.nominal_model
+        self.limits = np.asarray(unwrapped.torque_limits, dtype=float).reshape(3)
         self._divisor = self.scale * self.limits
-        self.dt = float(design.dt)
+        self.dt = float(unwrapped.dt)
         self.dob = self._make()
         self.n: int | None = None
 
@@ -99,32 +111,58 @@ class ObserverInput:
         a = np.clip(np.atleast_2d(np.asarray(action, dtype=np.float64)), -1.0, 1.0)
         self.dob.applied(a * self.limits)
 
+    # ---- the pipeline's stage ---------------------------------------------------------------------------------
+    def width(self, n: int) -> int:
+        return n + OBSERVER_EXTRA
 
-class TaskScaledObserverWrapper(gym.Wrapper):
+    def input_width(self, n: int) -> int | None:
+        return n - OBSERVER_EXTRA
+
+    def space(self, space: spaces.Box) -> spaces.Box:
+        return observer_space(space)
+
+    def describe(self) -> str:
+        return f" + {OBSERVER_EXTRA} (the observer's estimate)"
+
+    def observation(self, x, obs, starts, ended=None):
+        if ended is not None:                 # the ending episodes' estimates, before their rows restart
+            ended.x = np.concatenate([ended.x, self.peek(ended.obs).astype(np.float32)], axis=-1)
+        return np.concatenate([x, self.observe(obs, starts).astype(np.float32)], axis=-1)
+
+    def action(self, action):
+        self.applied(np.asarray(action, dtype=np.float32))
+        return action
+
+    @classmethod
+    def check(cls, spec):
+        settings = {k: v for k, v in spec.items() if k != "stage"}
+        unknown = sorted(set(settings) - set(DEFAULTS))
+        if unknown:
+            raise ValueError(f"the observer has the settings {list(DEFAULTS)}, got {unknown}")
+        return {"stage": cls.key, **{k: check_positive(f"observer {k}", settings.get(k, default))
+                                     for k, default in DEFAULTS.items()}}
+
+    @classmethod
+    def from_json(cls, spec, env=None, arrays=None) -> "ObserverInput":
+        spec = cls.check(spec)
+        return cls(env, spec["alpha"], spec["scale"])
+
+    def to_json(self):
+        return {"stage": self.key, "alpha": self.alpha, "scale": self.scale}
+
+    @classmethod
+    def from_config(cls, config):
+        wrappers = config.wrappers()
+        if OBSERVER_WRAPPER not in wrappers:
+            return None
+        return cls.check({k: v for k, v in wrappers[OBSERVER_WRAPPER].items() if k in DEFAULTS})
+
+
+class TaskScaledObserverWrapper(StageWrapper):
     """One env with the task-scaled features and the observer's estimate after them (rl-zoo3's ``env_wrapper``:
     ``{agents.observer_input.TaskScaledObserverWrapper: {alpha: 2.0, scale: 0.05}}``; further keyword arguments
-    are the FeatureMap's scales). The same observations as the training wrapper (agents.vec_wrappers.ErrorFeatures with
-    ``observer``) gives each of its rows."""
+    are the FeatureMap's scales). The same observations as the training wrapper gives each of its rows."""
 
     def __init__(self, env: gym.Env, alpha: float = 2.0, scale: float = 0.05, **scales):
-        from agents.features import FeatureMap
-
-        super().__init__(env)
-        self.features = FeatureMap("task_scaled", **scales)
-        self.layout = env.unwrapped.obs_layout
-        self.observer = ObserverInput(env.unwrapped, alpha, scale)
-        self.observation_space = observer_space(self.features.space(self.layout))
-
-    def _map(self, obs, start: bool):
-        d = self.observer.observe(obs, np.array([start]))[0]
-        return np.concatenate([self.features(obs, self.layout), d.astype(np.float32)])
-
-    def reset(self, **kwargs):
-        obs, info = self.env.reset(**kwargs)
-        self.observer.reset()
-        return self._map(obs, True), info
-
-    def step(self, action):
-        self.observer.applied(action)
-        obs, reward, terminated, truncated, info = self.env.step(action)
-        return self._map(obs, False), reward, terminated, truncated, info
+        super().__init__(env, [Features(FeatureMap("task_scaled", **scales), env.unwrapped.obs_layout),
+                               ObserverInput(env.unwrapped, alpha, scale)])

@@ -1,67 +1,34 @@
-"""A trained agent as a self-contained policy: observation normalisation and the residual controller inside.
+"""A trained agent as a self-contained policy: its network and its input pipeline (agents/stage.py: features,
+observer, low-pass action, normalisation, frame stack, residual controller), the same stages it trained with.
 
 ``AgentPolicy.predict`` has SB3's signature and handles single and batched observations, so the evaluation and
-``uwmanip compare`` treat an agent exactly like a controller.
+``uwmanip compare`` treat an agent exactly like a controller. ``policy.json`` stores the stages under
+``pipeline`` (agents/pipeline.py); folders of the format before it still load, to the same stages.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
-import zipfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from agents.action_filter import LowPass
-from agents.frame_stack import FrameStack, check_frames
-from agents.actor import ACTOR_FILE, MLPActor, file_sha256
-from agents.features import FeatureMap, check_positive
-from agents.residual import combine, make_controller
-from baselines import CONTROLLERS
-from baselines.controller import require_finite
+from agents import pipeline as stages
+from agents.actor import ACTOR_FILE, MLPActor, double_precision, file_sha256
+from agents.features import FeatureMap
+from agents.model_file import ALGORITHMS, algorithm
+from agents.stage import Pipeline, Stage
 from uwmanip_gym import ObsLayout
+from uwmanip_gym.policy import episode_starts, require_finite
 
 __all__ = ["ALGORITHMS", "ActorModel", "AgentPolicy", "InferenceModel", "algorithm", "double_precision",
-           "read_meta"]
+           "read_meta", "upgrade_meta"]
 
-ALGORITHMS = ("ppo", "sac", "td3")
 META_FILE = "policy.json"
 
-
-def algorithm(name: str):
-    """The SB3 algorithm class of ``name`` (one of ALGORITHMS); imports SB3 (and torch) on first use."""
-    from stable_baselines3 import PPO, SAC, TD3
-
-    classes = {"ppo": PPO, "sac": SAC, "td3": TD3}
-    if name not in classes:
-        raise ValueError(f"algo must be one of {list(ALGORITHMS)}, got {name!r}")
-    return classes[name]
-
-
-def _to_double(module, inputs):
-    return tuple(x.double() for x in inputs)
-
-
-def double_precision(policy):
-    """A float64 copy of an SB3 policy, in evaluation mode. SB3 casts observations to float32 before the
-    features extractor; a hook on every extractor casts them back (exactly: they are float32 values)."""
-    from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
-
-    # rebuilt from its constructor and weights, as SB3's own BasePolicy.load does (a deepcopy fails right after
-    # training: the policy then holds non-leaf tensors of its last action distribution)
-    import torch as th
-
-    with th.random.fork_rng(devices=[]):          # the constructor draws initial weights: leave the user's
-        policy64 = type(policy)(**policy._get_constructor_parameters())   # torch generator where it was
-    policy64.load_state_dict(policy.state_dict())
-    policy64 = policy64.double()
-    for module in policy64.modules():
-        if isinstance(module, BaseFeaturesExtractor):
-            module.register_forward_pre_hook(_to_double)
-    policy64.set_training_mode(False)
-    return policy64
+_UNSET: Any = object()      # design= not given (its deprecated alias of env=)
 
 
 class _NoOptimizer:
@@ -195,161 +162,147 @@ def _input_size(model) -> int | None:
     return int(space.shape[0])
 
 
-def _check_residual(residual: Any) -> tuple[str, float] | None:
-    """(controller name, scale) of a residual agent, checked; None for a plain agent."""
-    if residual is None:
-        return None
-    if isinstance(residual, (str, bytes)) or not isinstance(residual, (list, tuple)) or len(residual) != 2:
-        raise ValueError(f"residual must be null or [controller name, scale], got {residual!r}")
-    name, scale = residual
-    if not isinstance(name, str) or name not in CONTROLLERS:
-        raise ValueError(f"residual controller must be one of {list(CONTROLLERS)}, got {name!r}")
-    return name, check_positive("residual scale", scale)
-
-
-def _check_observer(observer: Any) -> dict | None:
-    """The observer input's {alpha, scale} (their values are checked by ObserverInput), or None."""
-    if observer is None:
-        return None
-    if not isinstance(observer, dict) or not set(observer) <= {"alpha", "scale"}:
-        raise ValueError(f"observer must be null or {{alpha, scale}}, got {observer!r}")
-    return dict(observer)
-
-
-def _check_obs_rms(obs_rms: Any) -> tuple[np.ndarray, np.ndarray] | None:
-    """VecNormalize's (mean, var): 1-D float arrays of one shape, finite, var >= 0 (a negative variance would
-    turn every normalised input into NaN)."""
-    if obs_rms is None:
-        return None
-    if not isinstance(obs_rms, (tuple, list)) or len(obs_rms) != 2:
-        raise ValueError("obs_rms must be (mean, var)")
-    mean, var = (np.asarray(a) for a in obs_rms)
-    for name, a in (("mean", mean), ("var", var)):
-        if a.ndim != 1 or not np.issubdtype(a.dtype, np.floating) or not np.all(np.isfinite(a)):
-            raise ValueError(f"the observation statistics' {name} must be a 1-D array of finite floats, got "
-                             f"{a.dtype} of shape {a.shape}")
-    if mean.shape != var.shape:
-        raise ValueError(f"the observation statistics' mean {mean.shape} and var {var.shape} differ in shape")
-    if np.any(var < 0):
-        raise ValueError("the observation statistics' var must be >= 0 (a variance)")
-    return mean, var
-
-
 def _describe(layout: ObsLayout) -> str:
     return (f"observations of shape ({layout.size},) with fields {layout.fields} "
             f"(encoder_only={layout.encoder_only})")
 
 
 class AgentPolicy:
-    """An SB3 model plus what it needs to act on raw observations.
+    """An SB3 model plus what it needs to act on raw observations: the agent's input pipeline (agents/stage.py,
+    agents/pipeline.py), the same list of stages it was trained with.
 
     Args:
-        model: the trained SB3 algorithm.
-        obs_rms: (mean, var) of VecNormalize's observation statistics, or None.
-        clip_obs, epsilon: VecNormalize's clipping and epsilon.
+        model: the trained SB3 algorithm (or an :class:`ActorModel` / :class:`InferenceModel`).
+        pipeline: the stages (a :class:`agents.stage.Pipeline` or a list of stages), in the order the observation
+            passes them; or, for the agents of the format before the pipeline, the keyword arguments below.
+        env: the env (or ``env.unwrapped``) the agent acts in, whose design data (nominal model, observation
+            layout, torque limits, dt) the stages use.
+        trained_layout: the observation layout the network was trained on (what policy.json records; default
+            the env's).
+        obs_rms, clip_obs, epsilon: VecNormalize's (mean, var), clipping and epsilon (a normalisation stage).
         residual: (controller name, scale) for a residual agent, or None.
-        design: the env (or ``env.unwrapped``) whose design data (nominal model, observation layout) the
-            residual controller and the error features use.
         features: the :class:`agents.features.FeatureMap` the agent sees (True: the error features), or
             None/False for the raw observation.
-        action_filter: the low-pass action's alpha (agents/action_filter.py; its state is kept per row), or None.
-        frame_stack: the network sees its last this many inputs side by side (agents/frame_stack.py; per row).
+        action_filter: the low-pass action's alpha (agents/action_filter.py), or None.
+        frame_stack: the network sees its last this many inputs side by side (agents/frame_stack.py).
         observer: {alpha, scale} of the disturbance observer's estimate after the features
-            (agents/observer_input.py; its state is kept per row), or None.
+            (agents/observer_input.py), or None.
+        design: the deprecated name of ``env`` (a DeprecationWarning; kept for one release).
 
     The deterministic action comes from the network's weights as arrays (:class:`agents.actor.MLPActor`: no
     torch, each row's action independent of its batch) whenever the network is a plain MLP; other networks, and
     stochastic actions, go through torch in float64.
     """
 
-    batched = True          # predict takes (N, obs) batches; the residual controller keeps per-row state
+    batched = True          # predict takes (N, obs) batches; the stages keep their state per row
     # A network this small runs fastest on one thread: torch's thread pool otherwise competes with numba's for
     # the cores (measured: 0.2 ms against 7-20 ms a batch of 30 on 2 busy cores).
     inference_threads = 1
 
     def __init__(self, model, obs_rms: tuple[np.ndarray, np.ndarray] | None = None, clip_obs: float = 10.0,
-                 epsilon: float = 1e-8, residual: tuple[str, float] | None = None, design=None,
+                 epsilon: float = 1e-8, residual: tuple[str, float] | None = None, env=None,
                  features: FeatureMap | bool | None = False, action_filter: float | None = None,
-                 frame_stack: int = 1, observer: dict | None = None, trained_layout: ObsLayout | None = None):
+                 frame_stack: int = 1, observer: dict | None = None, trained_layout: ObsLayout | None = None,
+                 *, pipeline: Pipeline | list[Stage] | None = None, design: Any = _UNSET):
+        env = _env_argument(env, design)
         self.model = model
         if isinstance(model, ActorModel):
             self.actor: MLPActor | None = model.actor
         else:
             self.actor = MLPActor.from_sb3(model.policy) if hasattr(model, "policy") else None
-        residual = _check_residual(residual)
-        if action_filter is not None and residual is not None:
-            raise ValueError("the low-pass action filters a plain agent's action, not a residual agent's")
-        self.low_pass = LowPass(action_filter) if action_filter is not None else None
-        self.frames = FrameStack(frame_stack) if check_frames(frame_stack) > 1 else None
-        observer = _check_observer(observer)
-        if observer is not None and residual is not None:
-            raise ValueError("the observer input needs the executed action, which a residual agent does not choose "
-                             "alone")
-        self.features = FeatureMap.from_json(features) if not isinstance(features, FeatureMap) else features
-        self.layout = getattr(getattr(design, "unwrapped", design), "obs_layout", None)
-        if self.features is not None and self.layout is None:
-            raise ValueError("the agent's features need the env's observation layout (design=env)")
-        if observer is not None and self.layout is None:
-            raise ValueError("the observer input needs the env's design data (design=env)")
-        # the layout the network was trained on: the one its policy.json records (load), else the design's;
+        unwrapped = getattr(env, "unwrapped", env)
+        if pipeline is None:
+            pipeline = _legacy_pipeline(obs_rms, clip_obs, epsilon, residual, unwrapped, features, action_filter,
+                                        frame_stack, observer)
+        elif obs_rms is not None or residual is not None or features not in (False, None) or observer is not None \
+                or action_filter is not None or frame_stack != 1 or clip_obs != 10.0 or epsilon != 1e-8:
+            raise ValueError("give the agent's stages either as pipeline= or as the keyword arguments of the "
+                             "format before it, not both")
+        self.pipeline = pipeline if isinstance(pipeline, Pipeline) else Pipeline(pipeline)
+        self.layout = getattr(unwrapped, "obs_layout", None)
+        # the layout the network was trained on: the one its policy.json records (load), else the env's;
         # checked against the network's input size, never guessed from it
         self.expected_layout = trained_layout if trained_layout is not None else self.layout
-        obs_rms = _check_obs_rms(obs_rms)
-        self._check_inputs(_input_size(model), frame_stack, observer is not None, obs_rms)
+        size = _input_size(model)
+        self._check_size(size)
         if self.layout is not None and self.layout != self.expected_layout:
             raise ValueError(f"this agent was trained on {_describe(self.expected_layout)}, but the env gives "
                              f"{_describe(self.layout)}: make the env with "
                              f"encoder_only={self.expected_layout.encoder_only}")
-        self.observer = None
-        if observer is not None:
-            from agents.observer_input import ObserverInput
+        start = self.layout.size if self.layout is not None else \
+            (self.pipeline.input_width(size) if size is not None else None)
+        if start is None and size is not None:
+            raise ValueError(f"the agent's network takes inputs of size {size}, which its stages "
+                             f"{[s.key for s in self.pipeline]} cannot give")
+        if start is not None:
+            self.pipeline.bind(start)
 
-            self.observer = ObserverInput(getattr(design, "unwrapped", design), **observer)
-        self.obs_rms = obs_rms
-        self.clip_obs = check_positive("clip_obs", clip_obs)
-        self.epsilon = check_positive("epsilon", epsilon)
-        self.residual = residual
-        self.controller = None
-        if residual is not None:
-            if design is None:
-                raise ValueError("a residual agent needs the env's design data (design=env)")
-            self.controller = make_controller(residual[0], getattr(design, "unwrapped", design))
-
-    def _check_inputs(self, size: int | None, frames: int, observed: bool, obs_rms) -> None:
-        """The network's input size against what the agent's settings make of the trained layout (and the
-        normalisation statistics against one input): a network of another agent is refused here, not misread."""
-        if size is None:
-            return
+    def _check_size(self, size: int | None) -> None:
+        """The network's input size against what the stages give from the trained layout (a network of another
+        agent is refused here, not misread)."""
         layout = self.expected_layout
-        parts = []
-        if layout is not None:
-            parts.append((layout.size, f"{_describe(layout)}"))
-            if self.features is not None:
-                parts.append((self.features.extra(), f"{self.features.kind} features"))
-            if observed:
-                from agents.observer_input import OBSERVER_EXTRA
+        if size is None or layout is None:
+            return
+        width = self.pipeline.width(layout.size)
+        if width != size:
+            breakdown = f"{layout.size} ({_describe(layout)})" + "".join(s.describe() for s in self.pipeline)
+            raise ValueError(f"the agent's network takes inputs of size {size}, but its settings give {width}: "
+                             f"{breakdown}; the network is not this agent's (a model.zip copied from another "
+                             "agent's folder?): restore the folder's own model.zip and actor.npz, or save the "
+                             "agent again")
 
-                parts.append((OBSERVER_EXTRA, "the observer's estimate"))
-            if self.low_pass is not None:
-                parts.append((3, "the previous low-pass action"))
-            per_frame = sum(n for n, _ in parts)
-            if per_frame * frames != size:
-                breakdown = " + ".join(f"{n} ({what})" for n, what in parts) + (f", times {frames} stacked frames"
-                                                                                 if frames > 1 else "")
-                raise ValueError(f"the agent's network takes inputs of size {size}, but its settings give "
-                                 f"{per_frame * frames}: {breakdown}; the network is not this agent's (a model.zip "
-                                 "copied from another agent's folder?): restore the folder's own model.zip and "
-                                 "actor.npz, or save the agent again")
-        else:
-            per_frame = size // frames if size % frames == 0 else None
-        if obs_rms is not None:
-            n = np.shape(obs_rms[0])
-            if per_frame is None or n != (per_frame,):
-                raise ValueError(f"the observation statistics (obs_rms) are of shape {n}, but the network's input "
-                                 f"is {f'({per_frame},)' if per_frame else size}"
-                                 f"{f' per frame ({frames} frames)' if frames > 1 else ''}: they are another "
-                                 "agent's")
+    # ---- the stages, by the names of the format before the pipeline -------------------------------------------
+    def _stage(self, key: str):
+        return self.pipeline.get(key)
 
+    @property
+    def features(self) -> FeatureMap | None:
+        stage = self._stage("features")
+        return stage.features if stage is not None else None
+
+    @property
+    def observer(self):
+        return self._stage("observer")
+
+    @property
+    def low_pass(self):
+        return self._stage("low_pass")
+
+    @property
+    def frames(self):
+        return self._stage("frame_stack")
+
+    @property
+    def controller(self):
+        stage = self._stage("residual")
+        return stage.controller if stage is not None else None
+
+    @property
+    def residual(self) -> tuple[str, float] | None:
+        stage = self._stage("residual")
+        return (stage.name, stage.scale) if stage is not None else None
+
+    @property
+    def obs_rms(self) -> tuple[np.ndarray, np.ndarray] | None:
+        stage = self._stage("normalize")
+        return (stage.obs_rms.mean, stage.obs_rms.var) if stage is not None else None
+
+    @property
+    def clip_obs(self) -> float:
+        stage = self._stage("normalize")
+        return stage.clip_obs if stage is not None else 10.0
+
+    @property
+    def epsilon(self) -> float:
+        stage = self._stage("normalize")
+        return stage.epsilon if stage is not None else 1e-8
+
+    def normalize(self, obs: np.ndarray) -> np.ndarray:
+        """The normalisation stage's map (the identity without one)."""
+        stage = self._stage("normalize")
+        return stage.normalize(obs) if stage is not None else obs
+
+    # ---- acting -----------------------------------------------------------------------------------------------
     def _network(self):
         """The SB3 policy network in float64 (built once), for the networks the arrays cannot reproduce and for
         stochastic actions; the actions differ from float32 inference by about 1e-7."""
@@ -358,8 +311,8 @@ class AgentPolicy:
         return self._policy64
 
     def _act(self, x: np.ndarray, deterministic: bool) -> np.ndarray:
-        """The network's action(s) for network input(s) x, as SB3's ``predict`` gives them (clipped to the action
-        space, or unscaled for squashed policies): from the arrays when deterministic, else computed on
+        """The network's actions for network inputs x (n, size), as SB3's ``predict`` gives them (clipped to the
+        action space, or unscaled for squashed policies): from the arrays when deterministic, else computed on
         ``inference_threads`` torch threads."""
         if deterministic and self.actor is not None:
             return self.actor(x)
@@ -370,34 +323,14 @@ class AgentPolicy:
         th.set_num_threads(self.inference_threads)
         try:
             with th.no_grad():
-                a = net._predict(th.as_tensor(np.atleast_2d(x)), deterministic=deterministic).numpy()
+                a = net._predict(th.as_tensor(x), deterministic=deterministic).numpy()
         finally:
             th.set_num_threads(threads)
-        a = net.unscale_action(a) if net.squash_output else np.clip(a, net.action_space.low, net.action_space.high)
-        return a[0] if np.ndim(x) == 1 else a
+        return net.unscale_action(a) if net.squash_output else np.clip(a, net.action_space.low, net.action_space.high)
 
-    def normalize(self, obs: np.ndarray) -> np.ndarray:
-        if self.obs_rms is None:
-            return obs
-        mean, var = self.obs_rms
-        return np.clip((obs - mean) / np.sqrt(var + self.epsilon), -self.clip_obs, self.clip_obs).astype(np.float32)
-
-    def _stacked(self, x: np.ndarray, episode_start) -> np.ndarray:
-        """The network's input: x, or with ``frame_stack`` the last inputs of each row side by side."""
-        if self.frames is None:
-            return x
-        stacked = self.frames.push(np.asarray(x, dtype=np.float32), episode_start)
-        return stacked[0] if np.ndim(x) == 1 else stacked
-
-    def reset(self) -> None:
-        if self.controller is not None:
-            self.controller.reset()
-        if self.low_pass is not None:
-            self.low_pass.reset()
-        if self.frames is not None:
-            self.frames.reset()
-        if self.observer is not None:
-            self.observer.reset()
+    def reset(self, n: int | None = None) -> None:
+        """Forget every row's state (the stages start again with the next observations)."""
+        self.pipeline.reset()
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         obs = np.asarray(observation, dtype=np.float32)
@@ -409,70 +342,52 @@ class AgentPolicy:
             require_finite(expected.unpack(obs))
         elif not np.all(np.isfinite(obs)):
             raise ValueError(f"observation must be finite; got NaN or inf in {obs.tolist()}")
-        x = self.features(obs, self.layout) if self.features is not None else obs
-        if self.observer is not None:               # the training wrapper's order: features, then the estimate
-            d = self.observer.observe(obs, episode_start).astype(np.float32)
-            x = np.concatenate([np.atleast_2d(x), d], axis=-1)
-            x = x[0] if obs.ndim == 1 else x
-        if self.low_pass is not None:
-            rows = np.atleast_2d(x)
-            previous = self.low_pass.start(rows.shape[0], episode_start)
-            u = self._act(self._stacked(self.normalize(np.concatenate([rows, previous.astype(np.float32)], axis=-1)),
-                                        episode_start), deterministic)
-            action = self.low_pass.apply(u)
-            action = action[0] if np.ndim(x) == 1 else action
-        else:
-            action = self._act(self._stacked(self.normalize(x), episode_start), deterministic)
-        if self.controller is not None:
-            a_ctrl, _ = self.controller.predict(obs, episode_start=episode_start)
-            action = combine(a_ctrl, action, self.residual[1])
-        action = np.asarray(action, dtype=np.float32)
-        if self.observer is not None:
-            self.observer.applied(action)
-        return action, state
+        rows = np.atleast_2d(obs)
+        x = self.pipeline.observation(rows, episode_starts(episode_start, rows.shape[0]))
+        action = np.asarray(self.pipeline.action(self._act(x, deterministic)), dtype=np.float32)
+        return (action[0] if obs.ndim == 1 else action), state
 
     # ---- persistence ------------------------------------------------------------------------------------------
     def save(self, folder: str | Path, algo: str, extra: dict[str, Any] | None = None) -> None:
-        """Write model.zip, the normalisation statistics and policy.json into folder."""
+        """Write model.zip, actor.npz, the stages' files (obs_rms.npz) and policy.json into folder."""
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
         self.model.save(folder / "model.zip", exclude=["replay_buffer", "rollout_buffer"])
         if self.actor is not None:                    # the arrays of the file just written, for torch-free acting
             dataclasses.replace(self.actor, source_sha256=file_sha256(folder / "model.zip")).save(folder / ACTOR_FILE)
-        meta = {"algo": algo, "residual": list(self.residual) if self.residual else None,
-                "features": self.features.to_json() if self.features is not None else False,
-                "clip_obs": self.clip_obs, "epsilon": self.epsilon,
-                "action_filter": self.low_pass.alpha if self.low_pass is not None else None,
-                "frame_stack": self.frames.k if self.frames is not None else 1,
-                "observer": {"alpha": self.observer.alpha, "scale": self.observer.scale}
-                if self.observer is not None else None,
-                "normalized_obs": self.obs_rms is not None, **(extra or {})}
+        specs = stages.save(self.pipeline, folder)
+        # normalized_obs: whether the folder's obs_rms.npz belongs to the agent (a summary of the pipeline)
+        meta = {"algo": algo, "pipeline": specs, "normalized_obs": any(s["stage"] == "normalize" for s in specs),
+                **(extra or {})}
         if self.expected_layout is not None:          # what load checks the network and the env against
             meta["encoder_only"] = self.expected_layout.encoder_only
         train_freq = getattr(self.model, "train_freq", None)
         if hasattr(train_freq, "frequency"):          # off-policy: model.zip holds it only as a pickle
             meta["train_freq"] = [int(train_freq.frequency), str(train_freq.unit.value)]
-        if self.obs_rms is not None:
-            np.savez(folder / "obs_rms.npz", mean=self.obs_rms[0], var=self.obs_rms[1])
         (folder / META_FILE).write_text(json.dumps(meta, indent=1))
 
     @classmethod
-    def load(cls, folder: str | Path, design=None, trainable: bool = False) -> "AgentPolicy":
+    def load(cls, folder: str | Path, env=None, trainable: bool = False, *, design: Any = _UNSET) -> "AgentPolicy":
         """The agent in ``folder``; its ``model`` is an :class:`ActorModel` (the network's arrays from actor.npz:
         no torch) or, for a folder without a current actor.npz, an :class:`InferenceModel` (the policy network
-        alone, which is all acting needs), or with ``trainable=True`` the whole SB3 algorithm.
+        alone, which is all acting needs), or with ``trainable=True`` the whole SB3 algorithm. ``env`` is the env
+        (or ``env.unwrapped``) the agent acts in, whose design data its stages use (``design=``: its deprecated
+        name, a DeprecationWarning).
 
-        Nothing is unpickled: actor.npz and obs_rms.npz are read with ``allow_pickle=False``, policy.json as
-        JSON, and model.zip (when needed) through agents/model_file.py, which rebuilds the network from the
-        file's JSON record and its weights and never runs the pickles SB3 stores there. Every field is checked
-        here, so that a broken file fails now with a message naming it, not at the first action.
+        policy.json's ``pipeline`` (or, for an agent saved before it, the keys of that format) gives the stages.
+        Nothing is unpickled: actor.npz and the stages' files (obs_rms.npz) are read with ``allow_pickle=False``,
+        policy.json as JSON, and model.zip (when needed) through agents/model_file.py, which rebuilds the network
+        from the file's JSON record and its weights and never runs the pickles SB3 stores there. Every field is
+        checked here, so that a broken file fails now with a message naming it, not at the first action.
 
         Raises:
-            FileNotFoundError: policy.json, model.zip or (for an agent trained on normalised observations)
-                obs_rms.npz is missing.
+            TypeError: both ``env`` and ``design`` given.
+            FileNotFoundError: policy.json, model.zip or a stage's file (obs_rms.npz of an agent trained on
+                normalised observations) is missing.
             ValueError: a file is unreadable or a field wrong (the message names the file), or the agent does not
-                fit ``design``.
+                fit ``env``.
         """
+        env = _env_argument(env, design)
         folder = Path(folder)
         meta = read_meta(folder)
         model_file = folder / "model.zip"
@@ -486,27 +401,61 @@ class AgentPolicy:
             actor = _actor_next_to(model_file)
             model = ActorModel(model_file, actor, meta["algo"]) if actor is not None \
                 else InferenceModel(model_file, meta["algo"])
-        obs_rms = _read_obs_rms(folder, meta)
         try:
-            policy = cls(model, obs_rms, meta["clip_obs"], meta["epsilon"], meta["residual"], design,
-                         meta["features"], meta["action_filter"], meta["frame_stack"], meta["observer"],
-                         trained_layout=ObsLayout(meta["encoder_only"]))
+            pipeline = stages.load(meta["pipeline"], folder, getattr(env, "unwrapped", env))
+            policy = cls(model, env=env, pipeline=pipeline, trained_layout=ObsLayout(meta["encoder_only"]))
         except ValueError as err:
             raise ValueError(f"{folder}: {err}") from None
         policy.meta = meta
         return policy
 
 
-# ---- policy.json and obs_rms.npz ---------------------------------------------------------------------------------
-_REQUIRED = ("algo", "residual", "clip_obs", "epsilon")
+def _env_argument(env, design):
+    """``env``, or the value of its deprecated alias ``design`` (a DeprecationWarning at the caller of
+    AgentPolicy or AgentPolicy.load); TypeError for both."""
+    if design is _UNSET:
+        return env
+    if env is not None:
+        raise TypeError("give env= only: design= is its deprecated name, not a second argument")
+    import warnings
+
+    warnings.warn("design= is now env=", DeprecationWarning, stacklevel=3)
+    return design
+
+
+def _legacy_pipeline(obs_rms, clip_obs, epsilon, residual, env, features, action_filter, frame_stack,
+                     observer) -> Pipeline:
+    """The stages of AgentPolicy's keyword arguments (the format before the pipeline)."""
+    if obs_rms is not None and (not isinstance(obs_rms, (tuple, list)) or len(obs_rms) != 2):
+        raise ValueError("obs_rms must be (mean, var)")
+    specs = stages.legacy_specs(residual, features, observer, action_filter, obs_rms is not None, clip_obs, epsilon,
+                                frame_stack)
+    arrays = {"obs_rms.npz": {"mean": obs_rms[0], "var": obs_rms[1]}} if obs_rms is not None else None
+    return stages.build(specs, env, arrays)
+
+
+# ---- policy.json ----------------------------------------------------------------------------------------------
+def upgrade_meta(folder: str | Path) -> dict[str, Any]:
+    """The policy.json of an agent folder in the pipeline's format: the stages of the format before it (checked,
+    as it acts) under ``pipeline`` in place of its keys, every other key as it was."""
+    raw = json.loads((Path(folder) / META_FILE).read_text())
+    meta = read_meta(folder)
+    rest = {k: v for k, v in raw.items() if k not in (*stages.LEGACY_KEYS, "algo", "pipeline")}
+    return {"algo": meta["algo"], "pipeline": meta["pipeline"], "normalized_obs": meta["normalized_obs"], **rest}
+
+
+_REQUIRED = ("algo", "pipeline")
+_REQUIRED_BEFORE = ("algo", "residual", "clip_obs", "epsilon")        # the format before the pipeline
 
 
 def read_meta(folder: str | Path) -> dict[str, Any]:
-    """An agent folder's policy.json, every field the agent acts on checked (and the optional ones defaulted as
-    for the agents saved before they existed); ValueError naming the file and the field otherwise."""
-    path = Path(folder) / META_FILE
+    """An agent folder's policy.json, every field the agent acts on checked; ``pipeline`` holds the checked
+    stages (for the format before it: the stages its keys give, as they acted). ValueError naming the file and
+    the field otherwise."""
+    folder = Path(folder)
+    path = folder / META_FILE
     if not path.is_file():
-        raise FileNotFoundError(f"{path} is missing: {Path(folder)} is not an agent folder (AgentPolicy.save "
+        raise FileNotFoundError(f"{path} is missing: {folder} is not an agent folder (AgentPolicy.save "
                                 "writes policy.json, model.zip and actor.npz)")
     try:
         meta = json.loads(path.read_text())
@@ -514,27 +463,37 @@ def read_meta(folder: str | Path) -> dict[str, Any]:
         raise ValueError(f"{path} is not readable JSON ({err})") from None
     if not isinstance(meta, dict):
         raise ValueError(f"{path} must hold a JSON object, got {type(meta).__name__}")
-    missing = [k for k in _REQUIRED if k not in meta]
+    required = _REQUIRED if "pipeline" in meta or "residual" not in meta else _REQUIRED_BEFORE
+    missing = [k for k in required if k not in meta]
     if missing:
-        raise ValueError(f"{path} lacks {missing}: an agent's policy.json has {list(_REQUIRED)} (AgentPolicy.save "
+        raise ValueError(f"{path} lacks {missing}: an agent's policy.json has {list(required)} (AgentPolicy.save "
                          "writes them)")
     try:
-        return {**meta, **_checked_fields(meta)}
+        return {**meta, **_checked_fields(meta, folder)}
     except (TypeError, ValueError) as err:
         raise ValueError(f"{path}: {err}; fix the field or save the agent again (AgentPolicy.save)") from None
 
 
-def _checked_fields(meta: dict[str, Any]) -> dict[str, Any]:
-    from agents.action_filter import check_alpha
-
+def _checked_fields(meta: dict[str, Any], folder: Path) -> dict[str, Any]:
     if meta["algo"] not in ALGORITHMS:
         raise ValueError(f"algo must be one of {list(ALGORITHMS)}, got {meta['algo']!r}")
-    features = meta.get("features", False)
-    FeatureMap.from_json(features)
-    action_filter = meta.get("action_filter")
     normalized = meta.get("normalized_obs", False)
     if not isinstance(normalized, bool):
         raise ValueError(f"normalized_obs must be true or false, got {normalized!r}")
+    if "pipeline" in meta:
+        before = sorted((set(stages.LEGACY_KEYS) - {"normalized_obs"}) & set(meta))
+        if before:
+            raise ValueError(f"it has both pipeline and the keys {before} of the format before it; remove them")
+        specs = stages.check_specs(meta["pipeline"])
+        if "normalized_obs" in meta and normalized != any(s["stage"] == "normalize" for s in specs):
+            raise ValueError(f"normalized_obs is {str(normalized).lower()}, but the pipeline "
+                             f"{'lacks' if normalized else 'has'} the normalize stage")
+    else:
+        # the format before the pipeline: an agent normalised if it says so, or if obs_rms.npz is there (the
+        # oldest folders do not say)
+        specs = stages.legacy_specs(meta["residual"], meta.get("features", False), meta.get("observer"),
+                                    meta.get("action_filter"), normalized or (folder / "obs_rms.npz").exists(),
+                                    meta["clip_obs"], meta["epsilon"], meta.get("frame_stack", 1))
     env_kwargs = meta.get("env_kwargs") if isinstance(meta.get("env_kwargs"), dict) else {}
     # agents saved before policy.json recorded the layout were trained on the env_kwargs an export records,
     # else on the env's default (every shipped agent: encoder_only=False)
@@ -546,28 +505,5 @@ def _checked_fields(meta: dict[str, Any]) -> dict[str, Any]:
                                        and isinstance(train_freq[0], int) and not isinstance(train_freq[0], bool)
                                        and train_freq[0] >= 1 and train_freq[1] in ("step", "episode")):
         raise ValueError(f"train_freq must be [n >= 1, \"step\" or \"episode\"], got {train_freq!r}")
-    return {"residual": _check_residual(meta["residual"]), "features": features,
-            "clip_obs": check_positive("clip_obs", meta["clip_obs"]),
-            "epsilon": check_positive("epsilon", meta["epsilon"]),
-            "action_filter": check_alpha(action_filter) if action_filter is not None else None,
-            "frame_stack": check_frames(meta.get("frame_stack", 1)), "observer": _check_observer(meta.get("observer")),
-            "normalized_obs": normalized, "encoder_only": encoder_only}
-
-
-def _read_obs_rms(folder: Path, meta: dict[str, Any]) -> tuple[np.ndarray, np.ndarray] | None:
-    """obs_rms.npz's (mean, var), read without pickles and checked, or None for an agent without statistics."""
-    path = folder / "obs_rms.npz"
-    if meta["normalized_obs"] and not path.exists():                      # never act unnormalised
-        raise FileNotFoundError(f"{path} is missing: the agent was trained on normalised observations "
-                                f"({folder / META_FILE} says normalized_obs: true)")
-    if not path.exists():
-        return None
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            rms = (z["mean"], z["var"])
-    except (OSError, EOFError, KeyError, ValueError, zipfile.BadZipFile) as err:
-        raise ValueError(f"{path} is not a readable statistics file with arrays mean and var ({err})") from None
-    try:
-        return _check_obs_rms(rms)
-    except ValueError as err:
-        raise ValueError(f"{path}: {err}") from None
+    return {"pipeline": specs, "normalized_obs": any(s["stage"] == "normalize" for s in specs),
+            "encoder_only": encoder_only}

@@ -5,8 +5,10 @@ Each folder of ``agents/pretrained/`` holds one agent (``model.zip``, its networ
 env id, the algorithm name, the exact training command and its wall time). Loading one unpickles nothing: it acts
 from actor.npz, obs_rms.npz and policy.json (and model.zip, when torch is needed, is read through
 agents/model_file.py, which never runs the pickles SB3 stores in it).
-``SHIPPED_AGENTS`` is the manifest of the agents the package ships: ``PRETRAINED`` always lists them by
-``(env_id, algo)`` (a residual agent's algo name contains "residual"), and reading an entry whose files are
+An agent is ``(env_id, name)``: its folder (:func:`agent_folder`) and its display name (:func:`display_name`)
+derive from that one name (a residual agent's name contains "residual").
+``SHIPPED`` is the manifest of the agents the package ships: ``PRETRAINED`` always lists them by
+``(env_id, name)``, and reading an entry whose files are
 missing (a broken installation) raises :class:`MissingAgentError` instead of leaving the agent out. Folders of
 agents exported later (``uwmanip train --export``) are listed after the shipped ones.
 """
@@ -14,27 +16,44 @@ agents exported later (``uwmanip train --export``) are listed after the shipped 
 from __future__ import annotations
 
 import json
+import re
 import warnings
 from collections.abc import Iterator, Mapping
 from pathlib import Path
 
-__all__ = ["AGENT_FILES", "PRETRAINED", "PRETRAINED_DIR", "SHIPPED_AGENTS", "UNNORMALISED_AGENTS", "MissingAgentError",
-           "PretrainedAgents", "display_name", "load_pretrained", "shipped_files"]
+__all__ = ["AGENT_FILES", "PRETRAINED", "PRETRAINED_DIR", "SHIPPED", "SHIPPED_AGENTS", "UNNORMALISED_AGENTS",
+           "MissingAgentError", "PretrainedAgents", "agent_folder", "display_name", "load_pretrained",
+           "shipped_files"]
 
 PRETRAINED_DIR = Path(__file__).parent / "pretrained"
 
-# folder -> (env_id, algo): the agents this package ships (README, docs/agents.md). A new shipped agent is added
-# here and to pyproject's package-data patterns (tests/test_packaging.py checks both against the folders).
-SHIPPED_AGENTS: dict[str, tuple[str, str]] = {
-    "track_ppo": ("UWManip-Track-v0", "ppo"),
-    "track_ppo_smooth": ("UWManip-Track-v0", "ppo-smooth"),
-    "track_ppo_residual_tsmc": ("UWManip-Track-v0", "ppo-residual-tsmc+dob"),
-    "position_ppo": ("UWManip-Position-v0", "ppo"),
-    "position_ppo_residual_tsmc": ("UWManip-Position-v0", "ppo-residual-tsmc+dob"),
-}
+# (env_id, name): the agents this package ships (README, docs/agents.md). An agent is its env id and its name; its
+# folder (agent_folder) and its display name (display_name) derive from them. A new shipped agent is added here
+# (tests/test_packaging.py checks the list against the folders and pyproject's package-data patterns).
+SHIPPED: tuple[tuple[str, str], ...] = (
+    ("UWManip-Track-v0", "ppo"),
+    ("UWManip-Track-v0", "ppo-smooth"),
+    ("UWManip-Track-v0", "ppo-residual-tsmc+dob"),
+    ("UWManip-Position-v0", "ppo"),
+    ("UWManip-Position-v0", "ppo-residual-tsmc+dob"),
+)
+
+
+def agent_folder(env_id: str, name: str) -> str:
+    """The folder name of agent (env_id, name) in agents/pretrained/: the env's short name and the agent's name in
+    lower case, each run of other characters one "_" (("UWManip-Track-v0", "ppo-residual-tsmc+dob") ->
+    "track_ppo_residual_tsmc_dob")."""
+    from uwmanip_gym.registry import short_name
+
+    return re.sub(r"[^a-z0-9]+", "_", f"{short_name(env_id)}_{name}".lower()).strip("_")
+
+
+# folder -> (env_id, name), derived from SHIPPED
+SHIPPED_AGENTS: dict[str, tuple[str, str]] = {agent_folder(*key): key for key in SHIPPED}
 AGENT_FILES = ("model.zip", "actor.npz", "obs_rms.npz", "policy.json")   # actor.npz: agents/actor.py
 # the shipped agents that act on their features without observation statistics (no obs_rms.npz)
-UNNORMALISED_AGENTS: frozenset[str] = frozenset({"track_ppo", "track_ppo_smooth", "position_ppo"})
+UNNORMALISED_AGENTS: frozenset[str] = frozenset(agent_folder(*key) for key in (
+    ("UWManip-Track-v0", "ppo"), ("UWManip-Track-v0", "ppo-smooth"), ("UWManip-Position-v0", "ppo")))
 
 
 def shipped_files(folder_name: str) -> tuple[str, ...]:
@@ -79,7 +98,7 @@ def _read_key(meta_file: Path) -> dict | None:
 
 
 class PretrainedAgents(Mapping):
-    """``(env_id, algo)`` -> agent folder: the shipped agents (always listed), then any exported later.
+    """``(env_id, name)`` -> agent folder: the shipped agents (always listed), then any exported later.
 
     Looking up a shipped agent checks its files, so a broken installation fails loudly (MissingAgentError)."""
 
@@ -129,30 +148,31 @@ class PretrainedAgents(Mapping):
 PRETRAINED = PretrainedAgents(PRETRAINED_DIR, SHIPPED_AGENTS)
 
 
-def display_name(algo: str) -> str:
-    """"ppo" -> "PPO", "ppo-smooth" -> "PPO-smooth", "sac-residual-tsmc+dob" -> "SAC+res(TSMC+DOB)"."""
-    if "-residual-" in algo:
-        base, controller = algo.split("-residual-", 1)
+def display_name(name: str) -> str:
+    """How reports show agent ``name``: "ppo" -> "PPO", "ppo-smooth" -> "PPO-smooth", "sac-residual-tsmc+dob" ->
+    "SAC+res(TSMC+DOB)"."""
+    if "-residual-" in name:
+        base, controller = name.split("-residual-", 1)
         return f"{base.upper()}+res({controller.upper()})"
-    base, sep, variant = algo.partition("-")
+    base, sep, variant = name.partition("-")
     return base.upper() + sep + variant
 
 
-def load_pretrained(env_id: str, algo: str, env=None):
-    """The shipped agent for (env_id, algo) as an :class:`~agents.policy.AgentPolicy` with ``predict``/``reset``.
+def load_pretrained(env_id: str, name: str, env=None):
+    """The shipped agent (env_id, name) as an :class:`~agents.policy.AgentPolicy` with ``predict``/``reset``.
 
     Args:
         env_id: a registered uwmanip id.
-        algo: the agent's algorithm name (a key of ``PRETRAINED`` with env_id).
+        name: the agent's name ((env_id, name) is a key of ``PRETRAINED``), e.g. "ppo" or "ppo-residual-tsmc+dob".
         env: the env it will act in (its nominal model and layout build the residual controller and the
             features; it must give the observation layout the agent was trained on); default:
             ``gym.make(env_id)``.
 
     Raises:
-        KeyError: no agent for (env_id, algo).
+        KeyError: no agent (env_id, name).
         MissingAgentError: the agent's files are missing (an incomplete installation).
     """
-    folder = PRETRAINED[(env_id, algo)]
+    folder = PRETRAINED[(env_id, name)]
     from agents.policy import AgentPolicy       # SB3 and torch are imported only when an agent is loaded
 
     if env is None:
@@ -161,4 +181,4 @@ def load_pretrained(env_id: str, algo: str, env=None):
         import uwmanip_gym  # noqa: F401  (registers the envs)
 
         env = gym.make(env_id)
-    return AgentPolicy.load(folder, design=env)
+    return AgentPolicy.load(folder, env=env)

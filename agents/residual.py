@@ -3,26 +3,34 @@
 The executed action is ``clip(a_controller + scale * a_agent, -1, 1)``: with ``scale`` < 1 the agent corrects
 the controller rather than replacing it. The controller is built from the env's public design data (nominal
 model, dt, torque limits, observation layout) exactly as in ``uwmanip compare`` and its state (integrator,
-observer) restarts with every episode.
+observer) restarts with every episode. :class:`Residual` is the stage of the agent's pipeline (agents/stage.py,
+``{"stage": "residual", "controller": "TSMC+DOB", "scale": 0.1}`` in policy.json, first: the controller sees the
+env's observation) that the training wrapper and :class:`agents.policy.AgentPolicy` run alike.
 """
 
 from __future__ import annotations
 
+from typing import Any
+
 import gymnasium as gym
 import numpy as np
 
+from agents.features import check_positive
+from agents.stage import Stage, StageWrapper
 from baselines import CONTROLLERS
 from baselines.controller import Controller
 
-__all__ = ["ResidualWrapper", "combine", "make_controller"]
+__all__ = ["Residual", "ResidualWrapper", "combine", "make_controller"]
+
+WRAPPER = "agents.residual.ResidualWrapper"
 
 
-def make_controller(name: str, design) -> Controller:
+def make_controller(name: str, env) -> Controller:
     """Controller ``name`` (a key of baselines.CONTROLLERS) from an object with the env's design data
     (``env.unwrapped`` or a UWManipVectorEnv)."""
     if name not in CONTROLLERS:
         raise ValueError(f"residual controller must be one of {list(CONTROLLERS)}, got {name!r}")
-    return CONTROLLERS[name](design.nominal_model, design.dt, design.torque_limits, design.obs_layout)
+    return CONTROLLERS[name](env.nominal_model, env.dt, env.torque_limits, env.obs_layout)
 
 
 def combine(a_controller: np.ndarray, a_agent: np.ndarray, scale: float) -> np.ndarray:
@@ -36,7 +44,67 @@ def _check_scale(scale: float) -> float:
     return float(scale)
 
 
-class ResidualWrapper(gym.Wrapper):
+class Residual(Stage):
+    """The residual controller as a stage: the network's action a becomes clip(a_controller + scale a, -1, 1),
+    the controller acting on the env's observation of the same step (its state per row, restarted with each
+    episode).
+
+    Args:
+        env: the env (``env.unwrapped``) or vector env whose design data builds the controller.
+        controller: the name of the controller (a key of baselines.CONTROLLERS).
+        scale: the weight of the agent's action.
+    """
+
+    key = "residual"
+    wrapper_names = (WRAPPER,)
+
+    def __init__(self, env, controller: str = "TSMC+DOB", scale: float = 0.2):
+        if env is None:
+            raise ValueError("a residual agent needs the env's design data (env=env)")
+        self.name = controller
+        self.scale = _check_scale(scale)
+        self.controller = make_controller(controller, getattr(env, "unwrapped", env))
+        self._obs: np.ndarray | None = None
+        self._starts: np.ndarray | None = None
+
+    def reset(self) -> None:
+        self.controller.reset()
+        self._obs = self._starts = None
+
+    def observation(self, x, obs, starts, ended=None):
+        self._obs, self._starts = obs, np.array(starts, dtype=bool)
+        return x
+
+    def action(self, action):
+        a_ctrl, _ = self.controller.predict(self._obs, episode_start=self._starts)
+        return combine(a_ctrl, action, self.scale)
+
+    @classmethod
+    def check(cls, spec: dict[str, Any]) -> dict[str, Any]:
+        unknown = sorted(set(spec) - {"stage", "controller", "scale"})
+        if unknown:
+            raise ValueError(f"{WRAPPER}: unknown arguments {unknown}; known: ['controller', 'scale']")
+        name = spec.get("controller", "TSMC+DOB")
+        if not isinstance(name, str) or name not in CONTROLLERS:
+            raise ValueError(f"residual controller must be one of {list(CONTROLLERS)}, got {name!r}")
+        return {"stage": cls.key, "controller": name,
+                "scale": check_positive("residual scale", spec.get("scale", 0.2))}
+
+    @classmethod
+    def from_json(cls, spec, env=None, arrays=None) -> "Residual":
+        spec = cls.check(spec)
+        return cls(env, spec["controller"], spec["scale"])
+
+    def to_json(self) -> dict[str, Any]:
+        return {"stage": self.key, "controller": self.name, "scale": self.scale}
+
+    @classmethod
+    def from_config(cls, config) -> dict[str, Any] | None:
+        wrappers = config.wrappers()
+        return cls.check(dict(wrappers[WRAPPER])) if WRAPPER in wrappers else None
+
+
+class ResidualWrapper(StageWrapper):
     """Single-env residual wrapper (for rl-zoo3's ``env_wrapper`` or any Gymnasium loop).
 
     Args:
@@ -46,20 +114,16 @@ class ResidualWrapper(gym.Wrapper):
     """
 
     def __init__(self, env: gym.Env, controller: str = "TSMC+DOB", scale: float = 0.2):
-        super().__init__(env)
-        self.controller = make_controller(controller, env.unwrapped)
-        self.controller_name = controller
-        self.scale = _check_scale(scale)
-        self._obs = None
+        super().__init__(env, [Residual(env.unwrapped, controller, scale)])
 
-    def reset(self, **kwargs):
-        obs, info = self.env.reset(**kwargs)
-        self.controller.reset(1)
-        self._obs = obs
-        return obs, info
+    @property
+    def controller(self) -> Controller:
+        return self.pipeline.stages[0].controller
 
-    def step(self, action):
-        a_ctrl, _ = self.controller.predict(self._obs)
-        obs, reward, terminated, truncated, info = self.env.step(combine(a_ctrl, action, self.scale))
-        self._obs = obs
-        return obs, reward, terminated, truncated, info
+    @property
+    def controller_name(self) -> str:
+        return self.pipeline.stages[0].name
+
+    @property
+    def scale(self) -> float:
+        return self.pipeline.stages[0].scale

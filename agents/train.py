@@ -58,16 +58,17 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.noise import NormalActionNoise
 from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
-from stable_baselines3.common.vec_env import VecFrameStack, VecMonitor, VecNormalize
+from stable_baselines3.common.vec_env import VecMonitor
 
 from agents.config import HYPERPARAMS_DIR, TrainConfig, load_config, to_yaml
 from agents.export import EXPORT_FILES, check_export, export_policy
 from agents.rewards import TrainingRewardVecEnv
 from agents.policy import ALGORITHMS, AgentPolicy, algorithm
-from agents.observer_input import ObserverInput
-from agents.vec_wrappers import ErrorFeatures, LowPassActionVecEnv, ResidualVecEnv
+from agents import pipeline as stages
+from agents.normalization import Normalize
+from agents.vec_wrappers import pipeline_vec_env
 from agents.runs import (CHECKPOINT, REPLAY_BUFFER_FILE, RUN_FILE, VECNORMALIZE_FILE, CheckpointError,
-                         check_checkpoint, load_replay_buffer, load_vec_normalize, make_run_dir, save_checkpoint,
+                         check_checkpoint, load_replay_buffer, make_run_dir, read_vec_normalize, save_checkpoint,
                          save_policy_dir, swap_dir, write_meta)
 from agents.vec_env import make_sb3_vec_env
 from baselines import CONTROLLERS
@@ -262,13 +263,14 @@ def plan_run(algo: str | None = None, env_id: str | None = None, timesteps: int 
     default_file = HYPERPARAMS_DIR / f"{algo}{'_residual' if residual else ''}.yml"
     cfg = load_config(algo, env_id, hyperparams or default_file)
     requested = timesteps if timesteps is not None else _int("n_timesteps", cfg.n_timesteps, 1)
-    spec = cfg.residual()
+    spec = cfg.stage("residual")
     if residual is not None:
         res = (residual, float((spec or {}).get("scale", 0.2)))
     elif spec is not None:
-        res = (spec.get("controller", "TSMC+DOB"), float(spec.get("scale", 0.2)))
+        res = (spec["controller"], float(spec["scale"]))
     else:
         res = None
+    _pipeline_specs(algo, cfg, res)
     cfg, total, note = _round_timesteps(algo, cfg, requested, 0, adapt=True)
     every = eval_every or _default_eval_every(total, _granularity(algo, cfg))
     name = name or algo_name(algo, res[0] if res else None)
@@ -449,17 +451,15 @@ class _EvalOnSeeds(BaseCallback):
     evaluations excluded, resumed segments included), the env's ``return``, ``train_return`` (the training
     reward's, or the env's), and the means of ``joint_rmse``, ``task_rmse`` and ``torque_fluctuation``."""
 
-    def __init__(self, env_id: str, env_kwargs: dict, seeds, every: int, folder: Path, algo: str,
-                 residual: tuple[str, float] | None, design, features, stop: _StopOnSigint,
-                 history: list[dict[str, float]] | None = None, best: float = -math.inf, start: int = 0,
-                 on_evaluation=None, reward=None, wall_before: float = 0.0, action_filter: float | None = None,
-                 frame_stack: int = 1, observer: dict | None = None):
+    def __init__(self, env_id: str, env_kwargs: dict, seeds, every: int, folder: Path, algo: str, pipeline,
+                 env, stop: _StopOnSigint, history: list[dict[str, float]] | None = None,
+                 best: float = -math.inf, start: int = 0, on_evaluation=None, reward=None,
+                 wall_before: float = 0.0):
         super().__init__()
         self.on_evaluation = on_evaluation
         self.env_id, self.env_kwargs, self.seeds, self.every = env_id, env_kwargs, list(seeds), every
-        self.folder, self.algo, self.residual, self.design = folder, algo, residual, design
-        self.features, self.stop, self.reward, self.action_filter = features, stop, reward, action_filter
-        self.frame_stack, self.observer = frame_stack, observer
+        self.folder, self.algo, self.pipeline, self.env = folder, algo, pipeline, env
+        self.stop, self.reward = stop, reward
         self.history: list[dict[str, float]] = list(history or [])
         self.best = best
         self._next = (start // every + 1) * every
@@ -471,14 +471,9 @@ class _EvalOnSeeds(BaseCallback):
         return self.wall_before + time.perf_counter() - self._t0 - self._evaluating
 
     def policy(self) -> AgentPolicy:
-        norm = self.model.get_vec_normalize_env()
-        if norm is not None and not norm.norm_obs:          # normalises only the reward: acts on raw features
-            norm = None
-        rms = (norm.obs_rms.mean.copy(), norm.obs_rms.var.copy()) if norm is not None else None
-        clip = norm.clip_obs if norm is not None else 10.0
-        eps = norm.epsilon if norm is not None else 1e-8
-        return AgentPolicy(self.model, rms, clip, eps, self.residual, self.design, self.features,
-                           self.action_filter, self.frame_stack, self.observer)
+        """The current agent: the model and a copy of the training wrapper's stages (the statistics as they are
+        now, the state of no row; a normalisation of the reward alone is no stage of the agent)."""
+        return AgentPolicy(self.model, env=self.env, pipeline=stages.copy(self.pipeline, self.env))
 
     def evaluate_now(self) -> dict[str, float]:
         """Save the current policy, evaluate the saved copy (exactly what best/ would hold), keep it if best."""
@@ -488,7 +483,7 @@ class _EvalOnSeeds(BaseCallback):
         tmp = Path(tempfile.mkdtemp(dir=self.folder, prefix=".eval-"))
         try:
             self.policy().save(tmp, self.algo, {"timesteps": n})
-            ev = evaluate({"agent": AgentPolicy.load(tmp, design=self.design)}, self.env_id, self.seeds,
+            ev = evaluate({"agent": AgentPolicy.load(tmp, env=self.env)}, self.env_id, self.seeds,
                           env_kwargs=self.env_kwargs, keep_traces=self.reward is not None, progress=False)
             row = ev.summary(["return", "joint_rmse", "task_rmse", "torque_fluctuation"])[0]
             train_return = row["return"] if self.reward is None else float(np.mean(
@@ -530,39 +525,49 @@ def _train_seed(seed: int, segment: int) -> int:
     return TRAIN_SEED_BASE + 1000 * seed + 100 * segment
 
 
+def _pipeline_specs(algo: str, cfg: TrainConfig, residual: tuple[str, float] | None) -> list[dict[str, Any]]:
+    """The run's stages (agents/pipeline.py): the config's, with the residual controller the run was given
+    (``--residual``, or the config's own); ValueError if they cannot train together."""
+    specs = [s for s in cfg.pipeline_specs() if s["stage"] != "residual"]
+    if residual is not None:                        # the first stage: it acts on the env's observation
+        specs.insert(0, {"stage": "residual", "controller": residual[0], "scale": residual[1]})
+    specs = stages.check_specs(specs)
+    keys = [s["stage"] for s in specs]
+    norm = next((s for s in specs if s["stage"] == "normalize"), None)
+    if algo in ("sac", "td3") and norm is not None and norm.get("norm_obs", True) and "frame_stack" in keys:
+        raise ValueError(f"{algo.upper()} keeps unnormalised observations in its replay buffer, which a frame stack "
+                         "after the observation normalisation does not leave: normalise only the reward "
+                         "(normalize: \"dict(norm_obs=False, norm_reward=True)\") or drop frame_stack")
+    return specs
+
+
 def _build_env(plan: RunPlan):
-    """(the SB3 VecEnv stack, the raw batched env whose design data the residual controller and features use)."""
+    """(the SB3 VecEnv stack, the raw batched env whose design data the stages use): the adapter, the training
+    reward (it sees the executed action), VecMonitor (the unnormalised returns) and the pipeline's wrapper (the
+    same stages the agent acts with; agents/vec_wrappers.py)."""
     cfg = plan.cfg
     sb3_env = make_sb3_vec_env(plan.env_id, cfg.n_envs, **plan.env_kwargs)
-    design = sb3_env.venv
-    res = plan.residual
+    env = sb3_env.venv
     reward = cfg.training_reward()
     venv = sb3_env if reward is None else TrainingRewardVecEnv(sb3_env, reward)   # sees the executed action
-    venv = venv if res is None else ResidualVecEnv(venv, design, res[0], res[1])
-    features = cfg.feature_map()
-    if features is not None:                        # (with the observer: inside the low-pass, it sees what runs)
-        observer = cfg.observer()
-        venv = ErrorFeatures(venv, design.obs_layout, features,
-                             ObserverInput(design, **observer) if observer is not None else None)
-    alpha = cfg.action_filter()
-    if alpha is not None:                           # the network's input: [features, previous executed action]
-        venv = LowPassActionVecEnv(venv, alpha)
     venv = VecMonitor(venv)
+    pipeline = stages.build(_pipeline_specs(plan.algo, cfg, plan.residual), env, training=True)
     if plan.resume is not None:
-        stats = plan.resume / CHECKPOINT / VECNORMALIZE_FILE
-        if stats.exists():
+        path = plan.resume / CHECKPOINT / VECNORMALIZE_FILE
+        if path.exists():
             try:
-                venv = load_vec_normalize(stats, venv)
+                saved = Normalize.from_checkpoint(read_vec_normalize(path))
             except CheckpointError as exc:
                 raise CheckpointError(f"resume {str(plan.resume)!r}: {exc}") from None
-        elif cfg.normalize_kwargs() is not None:
+            pipeline = stages.with_stage(pipeline, saved)
+            try:
+                return pipeline_vec_env(venv, pipeline), env
+            except ValueError as exc:
+                raise CheckpointError(f"resume {str(plan.resume)!r}: {path}: {exc}") from None
+        elif pipeline.get("normalize") is not None:
             raise CheckpointError(f"resume {str(plan.resume)!r}: {CHECKPOINT}/ lacks {VECNORMALIZE_FILE}, which the "
                                   "config needs")
-    elif cfg.normalize_kwargs() is not None:
-        venv = VecNormalize(venv, gamma=getattr(cfg, "gamma", 0.99), **cfg.normalize_kwargs())
-    if cfg.stacked_frames() > 1:                    # after VecNormalize, as rl-zoo3 stacks (agents/frame_stack.py)
-        venv = VecFrameStack(venv, cfg.stacked_frames())
-    return venv, design
+    return pipeline_vec_env(venv, pipeline), env
 
 
 def _build_model(plan: RunPlan, venv, segment: int):
@@ -632,15 +637,15 @@ def train(algo: str | None = None, env_id: str | None = None, timesteps: int | N
     if plan.note:
         print(f"uwmanip train: {plan.note}")
     segment = len(plan.previous.get("segments", [])) if plan.previous else 0
-    venv, design = _build_env(plan)
+    venv, env = _build_env(plan)
     try:
         model = _build_model(plan, venv, segment)
-        return _learn(plan, model, venv, design, segment, command, callback, progress, on_evaluation)
+        return _learn(plan, model, venv, env, segment, command, callback, progress, on_evaluation)
     finally:
         venv.close()
 
 
-def _learn(plan: RunPlan, model, venv, design, segment: int, command: str, callback, progress: bool,
+def _learn(plan: RunPlan, model, venv, env, segment: int, command: str, callback, progress: bool,
            on_evaluation) -> Path:
     algo, cfg = plan.algo, plan.cfg
     if plan.resume is None:
@@ -679,9 +684,8 @@ def _learn(plan: RunPlan, model, venv, design, segment: int, command: str, callb
     stop = _StopOnSigint()
     guard = _Guard(stop)
     evaluator = _EvalOnSeeds(plan.env_id, plan.env_kwargs, plan.eval_seeds, plan.eval_every, run, algo,
-                             plan.residual, design, cfg.feature_map(), stop, meta["eval_history"], best, start,
-                             on_evaluation, cfg.training_reward(), meta.get("wall_time_s", 0.0),
-                             cfg.action_filter(), cfg.stacked_frames(), cfg.observer())
+                             venv.pipeline, env, stop, meta["eval_history"], best, start, on_evaluation,
+                             cfg.training_reward(), meta.get("wall_time_s", 0.0))
     evaluator.model = model                                  # learn() sets it too; the final evaluation needs it
     extra = [] if callback is None else (list(callback) if isinstance(callback, (list, tuple)) else [callback])
     interrupted = False

@@ -4,13 +4,13 @@ over single and batched observations, and per-episode state reset on ``episode_s
 from __future__ import annotations
 
 import dataclasses
-import math
 from typing import Any, ClassVar
 
 import numpy as np
 
 from uwmanip_gym import ArmModel, ObsLayout
 from uwmanip_gym import portable as pm
+from uwmanip_gym.policy import episode_starts, require_finite  # noqa: F401  (re-exported: their old home)
 
 __all__ = ["Controller", "episode_starts", "require_finite", "sig", "validate_gains"]
 
@@ -19,29 +19,6 @@ def sig(x: np.ndarray, beta: float) -> np.ndarray:
     """Signed power sig(x)^beta = |x|^beta sign(x) (finite at 0 for beta > 0), the same bits on every CPU
     (:mod:`uwmanip_gym.portable`: numpy's power loop differs by CPU)."""
     return np.sign(x) * pm.power_array(np.abs(x), beta)
-
-
-def episode_starts(episode_start, n: int) -> np.ndarray:
-    """SB3's ``episode_start`` as n bools, one per row (None: no row starts; one value: all rows alike)."""
-    if episode_start is None:
-        return np.zeros(n, dtype=bool)
-    return np.broadcast_to(np.asarray(episode_start, dtype=bool).reshape(-1), (n,))
-
-
-def require_finite(parts: dict[str, np.ndarray]) -> None:
-    """Raise ValueError if an unpacked observation (fields of shape (3,) or (N, 3)) holds NaN or inf.
-
-    Every policy refuses such an observation alike, rather than acting on it (a NaN torque, or a saturated one
-    from an infinite error); the message names the fields and rows."""
-    if math.isfinite(sum(float(v.sum()) for v in parts.values())):
-        return                      # the fast path: a finite sum has no NaN or inf in it (both propagate)
-    bad = {name: np.nonzero(~np.isfinite(np.atleast_2d(v)).all(axis=-1))[0] for name, v in parts.items()}
-    bad = {name: rows for name, rows in bad.items() if rows.size}
-    if bad:
-        name, rows = next(iter(bad.items()))
-        raise ValueError(f"observation must be finite; NaN or inf in field(s) {sorted(bad)} (rows "
-                         f"{sorted({int(r) for rs in bad.values() for r in rs})}), e.g. {name} = "
-                         f"{np.atleast_2d(parts[name])[rows[0]].tolist()}")
 
 
 def _per_joint(name: str, value) -> np.ndarray:

@@ -40,11 +40,11 @@ from baselines.nmpc import NMPC, NMPCDOB, NMPCGains
 from baselines.pid import PID, PIDGains
 from baselines.smc import SMC, SMCGains
 from baselines.tsmc_dob import TSMCDOB, TSMCDOBEq, TSMCDOBGains
-from uwmanip_gym import PAPER_POSITIONING
+from uwmanip_gym import PAPER_POSITIONING, registry
 from uwmanip_gym.evaluation import run_episode
 
 FLUCTUATION_WEIGHT = 0.1
-TASKS = ("UWManip-Position-v0", "UWManip-Track-v0")
+TASKS = tuple(t.env_id for t in registry.TASKS if t.tune)      # the paper's two tasks (uwmanip_gym/registry.py)
 
 # the grids of shape parameters (see the module docstring)
 PID_GRID = {"omega": np.geomspace(1.0, 40.0, 25)}

@@ -77,7 +77,7 @@ def evaluate_rate(batched: bool | None, repeats: int) -> float:
     return best
 
 
-_RUN = ("import resource, sys; from agents.cli import main; rc = main(sys.argv[1:]); "
+_RUN = ("import resource, sys; from uwmanip.cli import main; rc = main(sys.argv[1:]); "
         "print('peak_rss_kb', resource.getrusage(resource.RUSAGE_SELF).ru_maxrss); sys.exit(rc)")
 
 

@@ -50,7 +50,7 @@ NOTEBOOKS = {
            "paired differences. The same comparison is `uwmanip compare` (see the README)."),
         code(SETUP + """
 from baselines import CONTROLLERS
-from baselines.claims import paper_claims
+from uwmanip.claims import paper_claims
 
 SEEDS = range(3) if QUICK else range(30)
 controllers = {name: CONTROLLERS[name].from_env for name in ("PID", "SMC", "TSMC+DOB")}
@@ -217,7 +217,7 @@ from agents import PRETRAINED
 from agents.sweep import run_sweep
 from agents.sweep.report import plot_grid
 
-SCALES = [0.0, 1.0, 4.0] if QUICK else [0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 5.0, 6.0]
+SCALES = [0.0, 4.0] if QUICK else [0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 5.0, 6.0]
 SEEDS = 2 if QUICK else 30
 ENV = "UWManip-Track-v0"
 GROUPS = {
@@ -233,7 +233,7 @@ spec = {
     "disturbances": [{"grid": g, "base": "paper", "scale": SCALES, "fields": f} for g, f in GROUPS.items()]
                     + [{"grid": "all", "base": "paper", "scale": SCALES}],
     "policies": [{"controller": c} for c in ("PID", "SMC", "TSMC+DOB")]
-                + [{"pretrained": algo} for (env_id, algo) in PRETRAINED if env_id == ENV],
+                + [{"pretrained": algo} for (env_id, algo) in PRETRAINED if env_id == ENV][:1 if QUICK else None],
     "eval_seeds": {"start": 0, "count": SEEDS},
     "cpus_per_trial": 1,
 }"""),

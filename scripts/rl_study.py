@@ -122,7 +122,7 @@ def condition_episodes(trial: dict, env_kwargs: dict) -> list[dict]:
         factory = CONTROLLERS[cfg["source"]].from_env
     else:
         best = trial["folder"] / "model" / cfg["agent"]["model"]
-        factory = lambda env: AgentPolicy.load(best, design=env)          # noqa: E731
+        factory = lambda env: AgentPolicy.load(best, env=env)             # noqa: E731
     ev = evaluate({cfg["policy"]: factory}, cfg["env_id"], cfg["eval_seeds"], env_kwargs=env_kwargs,
                   keep_traces=False, progress=False)
     return [{"eval_seed": e.seed, **{m: e.metrics[m] for m in METRICS}} for e in ev.episodes]
@@ -314,7 +314,9 @@ def median_seed(trials: list[dict], policy: str) -> dict:
     return ranked[(len(ranked) - 1) // 2]
 
 
-def ship(trial: dict, folder: str, name: str) -> Path:
+def ship(trial: dict, name: str) -> Path:
+    """Export a trial's model as agent (its env id, ``name``), in the folder that key derives."""
+    from agents.pretrained import agent_folder
     from agents.train import export_policy
 
     cfg, run = trial["config"], trial["run"]
@@ -324,8 +326,8 @@ def ship(trial: dict, folder: str, name: str) -> Path:
             "command": f"uwmanip sweep sweeps/{trial['sweep']}.yml (trial {cfg['key']}, the median of its "
                        "training seeds), then python scripts/rl_study.py --ship",
             "env_kwargs": run.get("env_kwargs", {})}
-    return export_policy(trial["folder"] / "model" / cfg["agent"]["model"], folder, meta, overwrite=True,
-                         key=(cfg["env_id"], name))
+    return export_policy(trial["folder"] / "model" / cfg["agent"]["model"], agent_folder(cfg["env_id"], name), meta,
+                         overwrite=True, key=(cfg["env_id"], name))
 
 
 # ---- main ------------------------------------------------------------------------------------------------------
@@ -412,11 +414,11 @@ def main(argv=None) -> int:
     if args.ship:
         if "tracking" in loaded:
             _, trials = loaded["tracking"]
-            print("shipped", ship(median_seed(trials, args.ship_track), "track_ppo", "ppo"))
-            print("shipped", ship(median_seed(trials, args.ship_smooth), "track_ppo_smooth", "ppo-smooth"))
+            print("shipped", ship(median_seed(trials, args.ship_track), "ppo"))
+            print("shipped", ship(median_seed(trials, args.ship_smooth), "ppo-smooth"))
         if "positioning" in loaded:
             _, trials = loaded["positioning"]
-            print("shipped", ship(median_seed(trials, args.ship_position), "position_ppo", "ppo"))
+            print("shipped", ship(median_seed(trials, args.ship_position), "ppo"))
     return 0
 
 

@@ -24,12 +24,17 @@ def train_tiny_ppo(folder: Path, extra: str = "", wrappers: str = "    - agents.
                  env_kwargs=SHORT)
 
 
+def stage_of(meta: dict, key: str) -> dict | None:
+    """The entry of stage ``key`` in a policy.json's ``pipeline``, or None."""
+    return next((s for s in meta["pipeline"] if s["stage"] == key), None)
+
+
 def assert_batched_equals_per_episode(folder: Path, seeds=(1, 2, 3)) -> None:
     """The agent in folder commands bitwise the same torques batched and one episode at a time."""
     from agents.policy import AgentPolicy
     from uwmanip_gym.evaluation import evaluate
 
-    policies = {"agent": lambda env: AgentPolicy.load(folder, design=env)}
+    policies = {"agent": lambda env: AgentPolicy.load(folder, env=env)}
     batched = evaluate(policies, TRACK, list(seeds), env_kwargs=SHORT, progress=False, keep_traces=True)
     single = evaluate(policies, TRACK, list(seeds), env_kwargs=SHORT, progress=False, keep_traces=True,
                       batched=False)

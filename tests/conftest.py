@@ -20,7 +20,7 @@ def _warm_kernels() -> None:
     """Run every comparison policy for a step's worth of episodes, batched and single, on both tasks: this
     compiles (or loads) the env, vector-env, controller and actor kernels into numba's cache."""
     import uwmanip_gym
-    from agents.compare import comparison_policies
+    from uwmanip.compare import comparison_policies
     from uwmanip_gym.evaluation import evaluate
 
     for env_id, policies in comparison_policies(uwmanip_gym.ENV_IDS).items():

@@ -10,6 +10,7 @@ from agents.action_filter import LowPass, LowPassActionWrapper
 from agents.vec_wrappers import LowPassActionVecEnv
 from agents.config import load_config
 from agents.vec_env import make_sb3_vec_env
+from agent_checks import stage_of
 
 TRACK = "UWManip-Track-v0"
 
@@ -96,8 +97,8 @@ def test_an_agent_trained_with_the_filter_acts_the_same_batched_and_per_episode(
     run = train("ppo", TRACK, timesteps=1024, hyperparams=hp, runs_dir=tmp_path, progress=False, eval_seeds=[900],
                 command="test")
     meta = json.loads((run / "best" / "policy.json").read_text())
-    assert meta["action_filter"] == 0.3
-    factory = lambda env: AgentPolicy.load(run / "best", design=env)      # noqa: E731
+    assert stage_of(meta, "low_pass") == {"stage": "low_pass", "alpha": 0.3}
+    factory = lambda env: AgentPolicy.load(run / "best", env=env)      # noqa: E731
     a = evaluate({"a": factory}, TRACK, [3, 4, 5], keep_traces=False, progress=False)
     b = evaluate({"a": factory}, TRACK, [3, 4, 5], keep_traces=False, progress=False, batched=False)
     assert [e.metrics for e in a.episodes] == [e.metrics for e in b.episodes]

@@ -53,7 +53,7 @@ def test_every_shipped_agent_has_its_current_actor_and_it_acts_as_sb3(key):
     actor = MLPActor.load(folder / ACTOR_FILE)
     assert actor.source_sha256 == file_sha256(folder / "model.zip")
     env = gym.make(env_id)
-    agent = AgentPolicy.load(folder, design=env)
+    agent = AgentPolicy.load(folder, env=env)
     assert isinstance(agent.model, ActorModel) and agent.actor is agent.model.actor
     obs = [env.reset(seed=3)[0]]
     rng = np.random.default_rng(0)
@@ -114,32 +114,32 @@ def test_a_network_the_arrays_cannot_reproduce_acts_through_torch(tmp_path):
     model = _model("ppo", [8], activation_fn=th.nn.ELU)
     assert MLPActor.from_sb3(model.policy) is None
     env = gym.make(TRACK, **SHORT)
-    agent = AgentPolicy(model, design=env, features=FeatureMap("task_scaled"))
+    agent = AgentPolicy(model, env=env, features=FeatureMap("task_scaled"))
     assert agent.actor is None
     obs = np.stack([env.reset(seed=s)[0] for s in range(4)])
     x = agent.features(obs, agent.layout)
     np.testing.assert_allclose(agent.predict(obs)[0], _torch_actions(model.policy, x).astype(np.float32), atol=0)
     agent.save(tmp_path / "a", "ppo")
     assert not (tmp_path / "a" / ACTOR_FILE).exists()
-    assert isinstance(AgentPolicy.load(tmp_path / "a", design=env).model, InferenceModel)
+    assert isinstance(AgentPolicy.load(tmp_path / "a", env=env).model, InferenceModel)
 
 
 def test_save_writes_the_actor_of_the_model_file_and_load_refuses_a_stale_one(tmp_path):
     model = _model("ppo", [16, 16])
     env = gym.make(TRACK, **SHORT)
-    AgentPolicy(model, design=env, features=FeatureMap("task_scaled")).save(tmp_path / "a", "ppo")
+    AgentPolicy(model, env=env, features=FeatureMap("task_scaled")).save(tmp_path / "a", "ppo")
     folder = tmp_path / "a"
     assert MLPActor.load(folder / ACTOR_FILE).source_sha256 == file_sha256(folder / "model.zip")
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        assert isinstance(AgentPolicy.load(folder, design=env).model, ActorModel)
+        assert isinstance(AgentPolicy.load(folder, env=env).model, ActorModel)
     # another model saved over model.zip alone: its actor.npz is now stale and must not act
     _model("ppo", [16, 16]).save(folder / "model.zip")
     other = _model("ppo", [16, 16])
     other.policy.load_state_dict({k: v + 0.1 for k, v in other.policy.state_dict().items()})
     other.save(folder / "model.zip")
     with pytest.warns(RuntimeWarning, match="was not taken from"):
-        stale = AgentPolicy.load(folder, design=env)
+        stale = AgentPolicy.load(folder, env=env)
     assert isinstance(stale.model, InferenceModel)
     assert stale.actor is not None                    # rebuilt from the loaded network, not the stale file
     obs = np.stack([env.reset(seed=s)[0] for s in range(3)])
@@ -148,7 +148,7 @@ def test_save_writes_the_actor_of_the_model_file_and_load_refuses_a_stale_one(tm
     # a broken file: a warning and torch
     (folder / ACTOR_FILE).write_bytes(b"not an npz")
     with pytest.warns(RuntimeWarning, match="not a readable actor file"):
-        assert isinstance(AgentPolicy.load(folder, design=env).model, InferenceModel)
+        assert isinstance(AgentPolicy.load(folder, env=env).model, InferenceModel)
 
 
 def test_the_actor_file_round_trips_and_keeps_float32_weights_exact(tmp_path):
@@ -188,7 +188,7 @@ def test_stochastic_actions_go_through_torch():
     import torch as th
 
     env = gym.make(TRACK)
-    agent = AgentPolicy.load(PRETRAINED[(TRACK, "ppo")], design=env)
+    agent = AgentPolicy.load(PRETRAINED[(TRACK, "ppo")], env=env)
     obs = np.stack([env.reset(seed=s)[0] for s in range(4)])
     th.manual_seed(0)
     a1 = agent.predict(obs, deterministic=False)[0]
@@ -200,7 +200,7 @@ def test_stochastic_actions_go_through_torch():
 
 _NO_TORCH = """
 import sys
-from agents.cli import main
+from uwmanip.cli import main
 rc = main(["compare", "--seeds", "2", "--no-progress", "--out", sys.argv[1]])
 print(rc, "torch" in sys.modules, "stable_baselines3" in sys.modules, "matplotlib" in sys.modules)
 """
@@ -209,7 +209,7 @@ print(rc, "torch" in sys.modules, "stable_baselines3" in sys.modules, "matplotli
 def test_compare_imports_neither_torch_nor_matplotlib(tmp_path):
     """`uwmanip compare` with every shipped agent and the figures: the command's process never imports torch or
     SB3 (the agents act from their arrays) nor, where the figure workers fork (Linux, two CPUs), matplotlib."""
-    from agents.figures import _default_workers
+    from uwmanip.figures import _default_workers
 
     out = subprocess.run([sys.executable, "-c", _NO_TORCH, str(tmp_path / "c")], capture_output=True, text=True,
                          cwd=REPO, timeout=600, env={**os.environ, "PYTHONWARNINGS": "error::RuntimeWarning"})

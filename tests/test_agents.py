@@ -116,8 +116,8 @@ def test_short_training_run_and_save_load_round_trip(tmp_path, algo):
     assert meta["timesteps"] >= SHORT[algo] and meta["eval_history"] and meta["wall_time_s"] > 0
     assert (run / "best" / "model.zip").exists() and (run / "final" / "obs_rms.npz").exists()
     env = gym.make("UWManip-Track-v0")
-    policy = AgentPolicy.load(run / "final", design=env)
-    again = AgentPolicy.load(run / "final", design=env)
+    policy = AgentPolicy.load(run / "final", env=env)
+    again = AgentPolicy.load(run / "final", env=env)
     obs, _ = env.reset(seed=11)
     for _ in range(20):
         a, _ = policy.predict(obs)
@@ -136,7 +136,7 @@ def test_same_seed_gives_the_same_first_actions(tmp_path):
         run = train("ppo", "UWManip-Track-v0", timesteps=128, seed=7, hyperparams=cfg,
                     runs_dir=tmp_path / f"r{k}", progress=False, eval_seeds=(900,), command="test")
         env = gym.make("UWManip-Track-v0")
-        policy = AgentPolicy.load(run / "final", design=env)
+        policy = AgentPolicy.load(run / "final", env=env)
         obs, _ = env.reset(seed=0)
         actions = []
         for _ in range(10):
@@ -153,7 +153,7 @@ def test_residual_training_run(tmp_path):
                 eval_seeds=(900,), command="test")
     meta = json.loads((run / "run.json").read_text())
     assert meta["name"] == "ppo-residual-tsmc+dob" and meta["residual"] == ["TSMC+DOB", 0.1]
-    policy = AgentPolicy.load(run / "best", design=gym.make("UWManip-Track-v0"))
+    policy = AgentPolicy.load(run / "best", env=gym.make("UWManip-Track-v0"))
     assert policy.controller is not None and policy.features
 
 
@@ -211,9 +211,9 @@ def test_save_load_round_trip_gives_identical_actions(tmp_path):
                 policy_kwargs={"net_arch": [16, 16]})
     rng = np.random.default_rng(0)
     rms = (rng.normal(size=21).astype(np.float32), rng.uniform(0.5, 2.0, 21).astype(np.float32))
-    original = AgentPolicy(model, rms, residual=("PID", 0.2), design=env, features=True)
+    original = AgentPolicy(model, rms, residual=("PID", 0.2), env=env, features=True)
     original.save(tmp_path / "p", "ppo")
-    loaded = AgentPolicy.load(tmp_path / "p", design=env)
+    loaded = AgentPolicy.load(tmp_path / "p", env=env)
     obs, _ = env.reset(seed=4)
     start = np.array([True])
     for _ in range(30):

@@ -24,7 +24,7 @@ from uwmanip_gym import PAPER_POSITIONING, DisturbanceConfig
 from uwmanip_gym.envs import UWManipEnv
 from uwmanip_gym.evaluation import run_episode
 
-POS, TRK = uwmanip_gym.ENV_IDS
+POS, TRK = (uwmanip_gym.registry.by_name(name).env_id for name in ("position", "track"))   # the paper's tasks
 CLASSES = (PID, SMC, TSMCDOB)
 DESIGN_ATTRS = {"nominal_model", "dt", "torque_limits", "obs_layout"}
 

@@ -1,9 +1,9 @@
-"""The claims `uwmanip compare` checks for the RL agents (baselines/claims.py): the targets of each kind of
+"""The claims `uwmanip compare` checks for the RL agents (uwmanip/claims.py): the targets of each kind of
 agent, with verdicts from paired differences over the same seeds."""
 
 import numpy as np
 
-from baselines.claims import paper_claims
+from uwmanip.claims import paper_claims
 from uwmanip_gym.evaluation import METRICS, EpisodeResult, Evaluation
 
 POS, TRK = "UWManip-Position-v0", "UWManip-Track-v0"

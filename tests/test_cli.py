@@ -1,4 +1,4 @@
-"""Tests of the ``uwmanip`` command line (agents.cli): ``compare`` writes the report, tables, JSON and figures;
+"""Tests of the ``uwmanip`` command line (uwmanip.cli): ``compare`` writes the report, tables, JSON and figures;
 argument errors exit with status 2; the console script is installed."""
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from agents import cli, compare
+from uwmanip import cli, compare
 
 VERDICTS = {"holds", "does not hold", "inconclusive"}
 FIGURES = ("fig_position_joint_errors.png", "fig_track_joint_errors.png", "fig_track_tip_path.png",

@@ -1,4 +1,4 @@
-"""`uwmanip compare` as functions (agents/compare.py): the same episodes and files as the command."""
+"""`uwmanip compare` as functions (uwmanip/compare.py): the same episodes and files as the command."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 import uwmanip_gym  # noqa: F401  (registers the envs)
-from agents import cli
-from agents.compare import (DEFAULT_CONTROLLERS, PAIRED_METRICS, TASK_IDS, comparison_policies, paired_differences,
+from uwmanip import cli
+from uwmanip.compare import (DEFAULT_CONTROLLERS, PAIRED_METRICS, TASK_IDS, comparison_policies, paired_differences,
                             run_comparison, write_comparison)
 from agents.pretrained import PRETRAINED, display_name
 from baselines import CONTROLLERS

@@ -21,7 +21,7 @@ from uwmanip_gym import PAPER_POSITIONING, DisturbanceConfig, SetpointTask
 from uwmanip_gym import portable as pm
 from uwmanip_gym.evaluation import run_episode
 
-POS, TRK = uwmanip_gym.ENV_IDS
+POS, TRK = (uwmanip_gym.registry.by_name(name).env_id for name in ("position", "track"))   # the paper's tasks
 CLASSES = (CTC, CTCDOB)
 
 

@@ -17,7 +17,7 @@ from baselines import PID, SMC, TSMCDOB
 from uwmanip_gym.evaluation import (METRICS, SETTLE_BAND, EpisodeResult, Evaluation, confidence_interval,
                                     episode_metrics, evaluate, run_episode)
 
-POS, TRK = uwmanip_gym.ENV_IDS
+POS, TRK = (uwmanip_gym.registry.by_name(name).env_id for name in ("position", "track"))   # the paper's tasks
 LIMITS = np.array([20.0, 40.0, 10.0])
 
 

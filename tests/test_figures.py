@@ -1,4 +1,4 @@
-"""compare's figures drawn by worker processes (agents/figures.py): the same files as drawing them in the
+"""compare's figures drawn by worker processes (uwmanip/figures.py): the same files as drawing them in the
 command's process from the whole evaluation, errors that say what failed, and no figure lost when a worker
 dies."""
 
@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 
 import uwmanip_gym  # noqa: F401  (registers the envs)
-from agents.figures import FigureError, FigureWorkers, draw, figure_episodes
+from uwmanip.figures import FigureError, FigureWorkers, draw, figure_episodes
 from baselines import CONTROLLERS
 from uwmanip_gym.evaluation import evaluate
 
@@ -168,7 +168,7 @@ def test_no_figure_is_lost_when_the_workers_die(episodes, when):
 def test_stalled_workers_are_given_up(episodes, monkeypatch):
     """Workers that live but never answer (stopped here): after STALL_S the figures are drawn in this process,
     and leaving the pool does not hang on them."""
-    import agents.figures as figures_module
+    import uwmanip.figures as figures_module
 
     monkeypatch.setattr(figures_module, "STALL_S", 1.0)
     figure = FIGURES[POS][1]
@@ -198,7 +198,7 @@ def test_a_worker_killed_after_drawing_a_big_figure_does_not_block_the_command(e
     """The figure (over 200 KB: more than a pipe holds) is drawn, the worker is killed while it hands the
     figure over and the command is not reading yet: results() still returns the same bytes (drawn again)
     instead of blocking for good in the middle of a read (issue 19, item 4)."""
-    import agents.figures as figures_module
+    import uwmanip.figures as figures_module
 
     figure = FIGURES[TRACK][1]
     ev = figure_episodes(episodes, TRACK, figure[1], 1)
@@ -225,7 +225,7 @@ def test_a_worker_killed_after_drawing_a_big_figure_does_not_block_the_command(e
 def test_a_worker_killed_mid_write_of_its_answer_costs_nothing_but_time(episodes, tmp_path, monkeypatch):
     """A worker killed halfway through writing a big figure's answer: the half-written file is never read, the
     other worker draws the figure again, the bytes are the same."""
-    import agents.figures as figures_module
+    import uwmanip.figures as figures_module
 
     real_write = figures_module._write_atomic
     marker = tmp_path / "killed"
@@ -257,7 +257,7 @@ def test_a_worker_killed_mid_write_of_its_answer_costs_nothing_but_time(episodes
 
 _ORPHAN_SCRIPT = textwrap.dedent("""
     import sys, time
-    from agents.figures import FigureWorkers
+    from uwmanip.figures import FigureWorkers
 
     pool = FigureWorkers(2)
     print(" ".join(str(p) for p in pool.pids), pool._folder, flush=True)
@@ -290,8 +290,8 @@ def test_the_workers_end_with_the_command(how):
 def test_compare_finishes_with_the_same_figures_when_a_worker_dies_mid_write(tmp_path, monkeypatch):
     """`uwmanip compare` whose first figure worker is killed halfway through writing a figure: the command
     finishes, and its figures are byte for byte those it draws without workers."""
-    import agents.figures as figures_module
-    from agents import cli
+    import uwmanip.figures as figures_module
+    from uwmanip import cli
 
     real_write = figures_module._write_atomic
     marker = tmp_path / "killed"

@@ -19,7 +19,7 @@ from agents.frame_stack import FrameStack  # noqa: E402
 from agents.policy import AgentPolicy  # noqa: E402
 from agents.vec_env import make_sb3_vec_env  # noqa: E402
 from agents.vec_wrappers import ErrorFeatures  # noqa: E402
-from agent_checks import assert_batched_equals_per_episode, train_tiny_ppo  # noqa: E402
+from agent_checks import assert_batched_equals_per_episode, stage_of, train_tiny_ppo  # noqa: E402
 
 TRACK = "UWManip-Track-v0"
 SHORT = {"dt": 0.05}                                # 140-step episodes
@@ -53,7 +53,7 @@ def test_bad_frame_stack_values_are_refused(tmp_path):
         with pytest.raises(ValueError, match="frame_stack must be an integer"):
             load_config("ppo", TRACK, path)
     path.write_text(f"{TRACK}:\n  n_timesteps: 1000\n  frame_stack: 4\n")
-    assert load_config("ppo", TRACK, path).stacked_frames() == 4
+    assert load_config("ppo", TRACK, path).stage("frame_stack") == {"stage": "frame_stack", "frames": 4}
     assert "frame_stack" not in load_config("ppo", TRACK, path).algo_kwargs()
 
 
@@ -65,11 +65,11 @@ def stacked_agent(tmp_path_factory):
 
 def test_a_stacked_agent_saves_loads_and_acts_batched_as_per_episode(stacked_agent):
     meta = json.loads((stacked_agent / "best" / "policy.json").read_text())
-    assert meta["frame_stack"] == 3
+    assert stage_of(meta, "frame_stack") == {"stage": "frame_stack", "frames": 3}
     import gymnasium as gym
 
     env = gym.make(TRACK, **SHORT)
-    agent = AgentPolicy.load(stacked_agent / "best", design=env)
+    agent = AgentPolicy.load(stacked_agent / "best", env=env)
     assert agent.frames is not None and agent.frames.k == 3 and agent.actor is not None
     assert agent.actor.obs_size == 3 * (env.observation_space.shape[0] + FeatureMap("task_scaled").extra())
     assert_batched_equals_per_episode(stacked_agent / "best")

@@ -27,7 +27,8 @@ History, and write the new values with
     .venv/bin/python tests/test_golden.py --write tests/golden/v1.npz
 
 (the old file stays as the record of ``-v0``). New opt-in behaviour that leaves these variants alone needs no new
-version.
+version. A newly registered id (docs/contributing.md) gets its cases with ``--add tests/golden/v0.npz``, which
+first checks that the file's cases still come out and keeps them unchanged.
 """
 
 from __future__ import annotations
@@ -155,7 +156,8 @@ def _golden() -> dict[str, tuple[list[str], np.ndarray]]:
 @pytest.mark.parametrize("name,env_id,kwargs,seed", cases(), ids=[c[0] for c in cases()])
 def test_registered_ids_reproduce_their_golden_episodes(name, env_id, kwargs, seed):
     golden = _golden()
-    assert name in golden, f"no golden record for {name}: write the file again (see the module docstring)"
+    assert name in golden, (f"no golden record for {name}: a newly registered id? add its cases with `python "
+                            f"tests/test_golden.py --add {GOLDEN_FILE}` (see the module docstring)")
     want_names, want = golden[name]
     names, got = run_case(env_id, kwargs, seed)
     assert names == want_names, f"{name}: the observation or info layout changed ({names} vs {want_names})"
@@ -169,6 +171,34 @@ def test_registered_ids_reproduce_their_golden_episodes(name, env_id, kwargs, se
 
 def test_golden_file_covers_exactly_the_cases():
     assert sorted(k for k in _golden() if k != "__about__") == sorted(c[0] for c in cases())
+
+
+def test_add_fills_in_a_missing_id_and_refuses_a_moved_episode(tmp_path):
+    """``--add`` (a newly registered id, docs/contributing.md) computes only the cases a file lacks, and refuses,
+    leaving the file as it was, when a case the file holds no longer comes out."""
+    with np.load(GOLDEN_FILE, allow_pickle=False) as z:
+        full = {k: z[k] for k in z.files}
+    names = [str(n) for n in full["cases"]]
+    missing = [n for n in names if n.startswith(names[-1].split("/")[0] + "/")]     # every case of one id
+    lacking = {k: v for k, v in full.items() if k.split(":")[0] not in missing}
+    lacking["cases"] = np.array([n for n in names if n not in missing])
+    part = tmp_path / "part.npz"
+    np.savez(part, **lacking)
+    run = [sys.executable, __file__, "--add", str(part)]
+    result = subprocess.run(run, capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stderr[-3000:]
+    with np.load(part, allow_pickle=False) as z:
+        assert sorted(map(str, z["cases"])) == sorted(names)
+        for n in names:
+            assert np.array_equal(z[n], full[n]) and list(z[f"{n}:columns"]) == list(full[f"{n}:columns"]), n
+        assert "cases added by" in str(z["about"])
+    moved = dict(lacking)
+    moved[names[0]] = lacking[names[0]] * (1 + 1e-6)
+    np.savez(part, **moved)
+    before = part.read_bytes()
+    result = subprocess.run(run, capture_output=True, text=True, timeout=600)
+    assert result.returncode != 0 and "no longer reproduces" in result.stderr
+    assert part.read_bytes() == before
 
 
 def test_the_action_sequence_clips_and_varies():
@@ -219,7 +249,7 @@ def test_a_small_change_of_the_arm_fails_the_golden_test(field, params):
 def policy_metrics() -> dict[str, np.ndarray]:
     """joint_rmse and torque_fluctuation of every comparison policy (controllers and shipped agents) over
     EVAL_SEEDS randomised episodes of each task: what `uwmanip compare` and the sweeps report."""
-    from agents.compare import comparison_policies
+    from uwmanip.compare import comparison_policies
     from uwmanip_gym.evaluation import evaluate
 
     out = {}
@@ -272,6 +302,9 @@ def main() -> None:
                                                  "(a deliberate change: see this module's docstring).")
     group = parser.add_mutually_exclusive_group(required=True)
     group.add_argument("--write", type=Path, help="the npz file to write, e.g. tests/golden/v1.npz")
+    group.add_argument("--add", type=Path, help="add the cases of newly registered ids to this npz file (e.g. "
+                                                  "tests/golden/v0.npz), after checking that its cases still come "
+                                                  "out within GOLDEN_RTOL; they are kept as they are")
     group.add_argument("--dump", type=Path, help=argparse.SUPPRESS)       # test_cpu_dispatch_changes_no_bit's
     args = parser.parse_args()
     if args.dump:
@@ -279,10 +312,28 @@ def main() -> None:
         return
     import numba
 
-    computed = compute_all()
+    if args.add:
+        with np.load(args.add, allow_pickle=False) as z:
+            kept = {str(n): ([str(c) for c in z[f"{n}:columns"]], z[str(n)]) for n in z["cases"]}
+            about = str(z["about"])
+        todo = {name: (env_id, kwargs, seed) for name, env_id, kwargs, seed in cases()}
+        gone = sorted(set(kept) - set(todo))
+        if gone:
+            sys.exit(f"{args.add} holds cases no registered id runs ({gone[:3]}...): a removed id is a new file")
+        for name in kept:
+            names, got = run_case(*todo[name])
+            if names != kept[name][0] or deviation(got, kept[name][1])[0] > GOLDEN_RTOL:
+                sys.exit(f"{name} no longer reproduces {args.add}: the change moves existing episodes (a new "
+                         f"version, see this module's docstring), so nothing was added")
+        computed = {**kept, **{name: run_case(*todo[name]) for name in sorted(set(todo) - set(kept))}}
+        args.write = args.add
+    else:
+        computed = compute_all()
+        about = None
+    written_by = (f"uwmanip-gym {uwmanip_gym.__version__}, numpy {np.__version__}, numba {numba.__version__}, "
+                  f"{platform.machine()}, {_cpu_model()}")
     arrays = {"cases": np.array(sorted(computed)),
-              "about": np.array(f"uwmanip-gym {uwmanip_gym.__version__}, numpy {np.__version__}, numba "
-                                f"{numba.__version__}, {platform.machine()}, {_cpu_model()}")}
+              "about": np.array(written_by if about is None else f"{about}; cases added by {written_by}")}
     for name, (names, values) in computed.items():
         arrays[name] = values
         arrays[f"{name}:columns"] = np.array(names)

@@ -17,7 +17,7 @@ import pytest
 pytest.importorskip("stable_baselines3")
 
 import uwmanip_gym  # noqa: E402,F401  (registers the envs)
-from agents import cli  # noqa: E402
+from uwmanip import cli  # noqa: E402
 from agents.actor import ACTOR_FILE, MLPActor, file_sha256  # noqa: E402
 from agents.config import load_config  # noqa: E402
 from agents.policy import ActorModel, AgentPolicy, InferenceModel  # noqa: E402
@@ -26,6 +26,8 @@ from tests.agent_checks import SHORT, TRACK, train_tiny_ppo  # noqa: E402
 
 PLAIN = PRETRAINED[(TRACK, "ppo")]                       # task-scaled features, 24 inputs, no statistics
 RESIDUAL = PRETRAINED[(TRACK, "ppo-residual-tsmc+dob")]  # error features, 21 inputs, obs_rms.npz
+# the shipped agents' policy.json in the format before the pipeline (residual, features, clip_obs, ...)
+BEFORE_PIPELINE = Path(__file__).resolve().parent / "data" / "policy_v0"
 
 
 class _Planted:
@@ -62,8 +64,11 @@ def _plant_in_model(path: Path, field: str, marker: Path) -> None:
     _rewrite_zip(path, change)
 
 
-def _copy_agent(src: Path, dst: Path) -> Path:
+def _copy_agent(src: Path, dst: Path, before_pipeline: bool = False) -> Path:
+    """A copy of an agent folder; ``before_pipeline``: with its policy.json of the format before the pipeline."""
     shutil.copytree(src, dst)
+    if before_pipeline:
+        shutil.copyfile(BEFORE_PIPELINE / f"{src.name}.json", dst / "policy.json")
     return dst
 
 
@@ -94,11 +99,11 @@ def test_loading_an_agent_never_runs_a_pickle_planted_in_model_zip(tmp_path, fie
         (folder / ACTOR_FILE).unlink()
     env = gym.make(TRACK)
     with pytest.warns(RuntimeWarning, match="was not taken from") if actor == "stale" else _no_warning():
-        agent = AgentPolicy.load(folder, design=env)
+        agent = AgentPolicy.load(folder, env=env)
     assert not marker.exists(), "loading the agent ran a pickle planted in model.zip"
     assert isinstance(agent.model, InferenceModel)
     obs = _observations()
-    shipped = AgentPolicy.load(PLAIN, design=env)
+    shipped = AgentPolicy.load(PLAIN, env=env)
     np.testing.assert_array_equal(agent.predict(obs)[0], shipped.predict(obs)[0])
     assert not marker.exists()
 
@@ -123,14 +128,14 @@ def test_trainable_and_stochastic_loads_never_run_a_planted_pickle(tmp_path, fie
     _refresh_actor(folder)
     env = gym.make(TRACK)
     obs = _observations()
-    agent = AgentPolicy.load(folder, design=env)
+    agent = AgentPolicy.load(folder, env=env)
     assert isinstance(agent.model, ActorModel)
     th.manual_seed(0)
     a = agent.predict(obs, deterministic=False)[0]
     assert not marker.exists(), "a stochastic action ran a pickle planted in model.zip"
     th.manual_seed(0)
-    np.testing.assert_array_equal(a, AgentPolicy.load(PLAIN, design=env).predict(obs, deterministic=False)[0])
-    full = AgentPolicy.load(folder, design=env, trainable=True)
+    np.testing.assert_array_equal(a, AgentPolicy.load(PLAIN, env=env).predict(obs, deterministic=False)[0])
+    full = AgentPolicy.load(folder, env=env, trainable=True)
     assert not marker.exists(), "load(trainable=True) ran a pickle planted in model.zip"
     from stable_baselines3 import PPO
 
@@ -149,14 +154,14 @@ def test_an_off_policy_agent_loads_whole_with_the_train_freq_policy_json_records
     env = gym.make(TRACK, **SHORT)
     model = SAC("MlpPolicy", TaskScaledFeaturesWrapper(gym.make(TRACK, **SHORT)), seed=0, device="cpu",
                 train_freq=(3, "step"), learning_starts=7, policy_kwargs={"net_arch": [8]})
-    AgentPolicy(model, design=env, features=FeatureMap("task_scaled")).save(tmp_path / "a", "sac")
+    AgentPolicy(model, env=env, features=FeatureMap("task_scaled")).save(tmp_path / "a", "sac")
     assert json.loads((tmp_path / "a" / "policy.json").read_text())["train_freq"] == [3, "step"]
-    full = AgentPolicy.load(tmp_path / "a", design=env, trainable=True).model
+    full = AgentPolicy.load(tmp_path / "a", env=env, trainable=True).model
     assert isinstance(full, SAC) and full.train_freq.frequency == 3 and full.learning_starts == 7
     _edit_meta(tmp_path / "a", train_freq=_DROP)
     with pytest.raises(ValueError, match="train_freq is stored only as a pickle.*trainable=False"):
-        AgentPolicy.load(tmp_path / "a", design=env, trainable=True)
-    assert isinstance(AgentPolicy.load(tmp_path / "a", design=env).model, ActorModel)
+        AgentPolicy.load(tmp_path / "a", env=env, trainable=True)
+    assert isinstance(AgentPolicy.load(tmp_path / "a", env=env).model, ActorModel)
 
 
 def test_a_policy_class_outside_the_allow_list_is_refused(tmp_path):
@@ -168,7 +173,7 @@ def test_a_policy_class_outside_the_allow_list_is_refused(tmp_path):
 
     _rewrite_zip(folder / "model.zip", change)
     with pytest.raises(ValueError, match=r"model.zip.*policy class evil.module.ActorCriticPolicy is not one"):
-        AgentPolicy.load(folder, design=gym.make(TRACK))
+        AgentPolicy.load(folder, env=gym.make(TRACK))
 
 
 @pytest.fixture(scope="module")
@@ -225,7 +230,7 @@ def test_a_model_of_another_agent_is_refused_with_what_is_wrong(tmp_path, copied
         warnings.simplefilter("ignore", RuntimeWarning)        # the stale actor.npz of the first case
         with pytest.raises(ValueError, match=r"takes inputs of size 21, but its settings give 24.*not this "
                                              r"agent's") as err:
-            AgentPolicy.load(folder, design=gym.make(TRACK))
+            AgentPolicy.load(folder, env=gym.make(TRACK))
     assert "encoder_only=True" not in str(err.value) and str(folder) in str(err.value)
 
 
@@ -239,15 +244,15 @@ def test_the_layout_is_read_from_policy_json_and_checked_against_the_network(tmp
     enc = gym.make(TRACK, encoder_only=True, **SHORT)
     model = PPO("MlpPolicy", TaskScaledFeaturesWrapper(gym.make(TRACK, encoder_only=True, **SHORT)), seed=0,
                 device="cpu", policy_kwargs={"net_arch": [8]})
-    AgentPolicy(model, design=enc, features=FeatureMap("task_scaled")).save(tmp_path / "a", "ppo")
+    AgentPolicy(model, env=enc, features=FeatureMap("task_scaled")).save(tmp_path / "a", "ppo")
     meta = json.loads((tmp_path / "a" / "policy.json").read_text())
     assert meta["encoder_only"] is True
     with pytest.raises(ValueError, match="make the env with encoder_only=True"):
-        AgentPolicy.load(tmp_path / "a", design=gym.make(TRACK))
-    assert AgentPolicy.load(tmp_path / "a", design=enc).expected_layout.encoder_only
+        AgentPolicy.load(tmp_path / "a", env=gym.make(TRACK))
+    assert AgentPolicy.load(tmp_path / "a", env=enc).expected_layout.encoder_only
     (tmp_path / "a" / "policy.json").write_text(json.dumps({**meta, "encoder_only": False}))
     with pytest.raises(ValueError, match="takes inputs of size 21, but its settings give 24"):
-        AgentPolicy.load(tmp_path / "a", design=gym.make(TRACK))
+        AgentPolicy.load(tmp_path / "a", env=gym.make(TRACK))
 
 
 # ==== item 11: every field checked at load ===========================================================================
@@ -283,11 +288,53 @@ _DROP = object()
     ({"encoder_only": "no"}, "encoder_only must be true or false"),
 ], ids=lambda v: str(v) if not isinstance(v, dict) else "-".join(f"{k}={v[k] if v[k] is not _DROP else 'missing'}"
                                                                 for k in v))
-def test_every_policy_json_field_is_checked_at_load(tmp_path, changes, message):
-    folder = _copy_agent(RESIDUAL, tmp_path / "agent")
+def test_every_policy_json_field_of_the_format_before_the_pipeline_is_checked_at_load(tmp_path, changes, message):
+    folder = _copy_agent(RESIDUAL, tmp_path / "agent", before_pipeline=True)
+    AgentPolicy.load(folder, env=gym.make(TRACK))                    # as it is, it loads
     _edit_meta(folder, **changes)
     with pytest.raises(ValueError, match=message) as err:
-        AgentPolicy.load(folder, design=gym.make(TRACK))
+        AgentPolicy.load(folder, env=gym.make(TRACK))
+    assert "policy.json" in str(err.value)
+
+
+_RESIDUAL_STAGES = [{"stage": "residual", "controller": "TSMC+DOB", "scale": 0.1},
+                    {"stage": "features", "kind": "errors"},
+                    {"stage": "normalize", "clip_obs": 10.0, "epsilon": 1e-08}]
+
+
+def _with(index: int, **changes) -> list[dict]:
+    stages = [dict(s) for s in _RESIDUAL_STAGES]
+    stages[index].update(changes)
+    return stages
+
+
+@pytest.mark.parametrize("changes, message", [
+    ({"pipeline": _with(2, clip_obs=-1)}, "clip_obs must be a number > 0"),
+    ({"pipeline": _with(2, epsilon="abc")}, "epsilon must be a number > 0"),
+    ({"pipeline": _with(2, clip=5)}, r"normalize: unknown settings \['clip'\]"),
+    ({"pipeline": _with(0, scale="0.1")}, "residual scale must be a number > 0"),
+    ({"pipeline": _with(0, controller="LQR")}, "residual controller must be one of"),
+    ({"pipeline": _with(1, kind="yes")}, "feature kind must be one of"),
+    ({"pipeline": _with(1, kind="task_scaled", e_fine="abc")}, "feature e_fine must be a number > 0"),
+    ({"pipeline": _with(1, e_fine=0.02)}, "the error features have no scales"),
+    ({"pipeline": _RESIDUAL_STAGES + [{"stage": "frame_stack", "frames": 0}]}, "frame_stack must be an integer"),
+    ({"pipeline": _RESIDUAL_STAGES[:2] + [{"stage": "low_pass", "alpha": 0.3}]}, "filters a plain agent's action"),
+    ({"pipeline": [_RESIDUAL_STAGES[1], {"stage": "observer", "gain": 1}]}, r"the observer has the settings"),
+    ({"pipeline": _RESIDUAL_STAGES + [{"stage": "vision"}]}, "each stage must be"),
+    ({"pipeline": _RESIDUAL_STAGES[::-1]}, "must come once each, in the order"),
+    ({"pipeline": {"stage": "features"}}, "pipeline must be a list"),
+    ({"pipeline": _DROP}, r"lacks \['pipeline'\]"),
+    ({"clip_obs": 10.0}, r"both pipeline and the keys \['clip_obs'\]"),
+    ({"normalized_obs": False}, "normalized_obs is false, but the pipeline has the normalize stage"),
+    ({"encoder_only": "no"}, "encoder_only must be true or false"),
+], ids=lambda v: str(v) if not isinstance(v, dict) else "-".join(f"{k}={v[k] if v[k] is not _DROP else 'missing'}"
+                                                                for k in v))
+def test_every_field_of_the_pipeline_is_checked_at_load(tmp_path, changes, message):
+    folder = _copy_agent(RESIDUAL, tmp_path / "agent")
+    assert json.loads((folder / "policy.json").read_text())["pipeline"] == _RESIDUAL_STAGES
+    _edit_meta(folder, **changes)
+    with pytest.raises(ValueError, match=message) as err:
+        AgentPolicy.load(folder, env=gym.make(TRACK))
     assert "policy.json" in str(err.value)
 
 
@@ -302,7 +349,7 @@ def test_the_observation_statistics_are_checked_at_load(tmp_path, arrays, messag
     folder = _copy_agent(RESIDUAL, tmp_path / "agent")
     np.savez(folder / "obs_rms.npz", **arrays)
     with pytest.raises(ValueError, match=message):
-        AgentPolicy.load(folder, design=gym.make(TRACK))
+        AgentPolicy.load(folder, env=gym.make(TRACK))
 
 
 def _actor_arrays(folder: Path) -> dict[str, np.ndarray]:
@@ -327,11 +374,11 @@ def test_a_malformed_actor_file_falls_back_to_torch_with_a_warning(tmp_path, cha
     with pytest.raises(ValueError, match="not a readable actor file"):
         MLPActor.load(folder / ACTOR_FILE)
     with pytest.warns(RuntimeWarning, match="not a readable actor file"):
-        agent = AgentPolicy.load(folder, design=gym.make(TRACK))
+        agent = AgentPolicy.load(folder, env=gym.make(TRACK))
     assert isinstance(agent.model, InferenceModel)
     obs = _observations()
     np.testing.assert_array_equal(agent.predict(obs)[0],
-                                  AgentPolicy.load(PLAIN, design=gym.make(TRACK)).predict(obs)[0])
+                                  AgentPolicy.load(PLAIN, env=gym.make(TRACK)).predict(obs)[0])
 
 
 def test_a_broken_exported_folder_does_not_break_the_list_of_agents(tmp_path):
@@ -356,7 +403,7 @@ def test_export_refuses_an_agent_whose_policy_json_would_not_load(tmp_path, monk
     root.mkdir()
     monkeypatch.setattr(agents.pretrained, "PRETRAINED_DIR", root)
     src = _copy_agent(RESIDUAL, tmp_path / "best")
-    _edit_meta(src, clip_obs=-1)
+    _edit_meta(src, pipeline=_with(2, clip_obs=-1))
     with pytest.raises(ValueError, match="clip_obs must be a number > 0"):
         export_policy(src, "mine", {"env_id": TRACK, "name": "x"})
     assert list(root.iterdir()) == []

@@ -29,7 +29,7 @@ from uwmanip_gym import (PAPER_POSITIONING, ArmModel, ArmParams, DisturbanceConf
                          paper_path)
 from uwmanip_gym.evaluation import run_episode  # noqa: E402
 
-POS, TRK = uwmanip_gym.ENV_IDS
+POS, TRK = (uwmanip_gym.registry.by_name(name).env_id for name in ("position", "track"))   # the paper's tasks
 
 
 def joint_error(trace) -> np.ndarray:

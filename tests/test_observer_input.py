@@ -19,7 +19,8 @@ from agents.policy import AgentPolicy  # noqa: E402
 from agents.vec_env import make_sb3_vec_env  # noqa: E402
 from agents.vec_wrappers import ErrorFeatures  # noqa: E402
 from baselines import CONTROLLERS  # noqa: E402
-from agent_checks import assert_batched_equals_per_episode, assert_vec_equals_singles, train_tiny_ppo  # noqa: E402
+from agent_checks import (assert_batched_equals_per_episode, assert_vec_equals_singles, stage_of,  # noqa: E402
+                          train_tiny_ppo)
 
 TRACK = "UWManip-Track-v0"
 STAGGER = dict(dt=0.05, max_joint_speed=4.0)      # short episodes that end at different steps
@@ -79,8 +80,8 @@ def test_bad_observer_arguments_are_refused(tmp_path):
 def test_an_observer_agent_trains_saves_and_acts_batched_as_per_episode(tmp_path):
     run = train_tiny_ppo(tmp_path, wrappers="    - agents.observer_input.TaskScaledObserverWrapper: {scale: 0.1}\n")
     meta = json.loads((run / "best" / "policy.json").read_text())
-    assert meta["observer"] == {"alpha": 2.0, "scale": 0.1}
+    assert stage_of(meta, "observer") == {"stage": "observer", "alpha": 2.0, "scale": 0.1}
     env = gym.make(TRACK, dt=0.05)
-    agent = AgentPolicy.load(run / "best", design=env)
+    agent = AgentPolicy.load(run / "best", env=env)
     assert agent.observer is not None and agent.actor is not None
     assert_batched_equals_per_episode(run / "best")

@@ -36,7 +36,7 @@ def _dissipation_run(params, x, h=1e-4, n=600):
     power, rates = [], []
     for k in range(n + 1):
         if k:
-            K.flat_rk4(model.coefficients, x, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, h, 1)
+            K.flat_advance(model.coefficients, x, np.zeros(3), np.zeros(3), h, 1)
         power.append(float(model.friction_torque(x[3:]) @ x[3:]))
         rates.append(x[3:].copy())
     p = np.array(power)
@@ -108,7 +108,7 @@ def test_a_sliding_joint_comes_to_rest_and_sticks():
     x = np.array([0.0, 0.2, 0.9, 1.0, 0.0, 0.0])
     rates = []
     for _ in range(200):
-        K.flat_rk4(model.coefficients, x, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.01, 2)
+        K.flat_advance(model.coefficients, x, np.zeros(3), np.zeros(3), 0.01, 2)
         rates.append(x[3])
     rates = np.array(rates)
     m11 = model.mass_matrix(x[:3])[0, 0]
@@ -130,7 +130,7 @@ def test_arm_model_models_the_nominal_friction_and_stays_consistent_with_the_ker
     # the kernel's step from a sliding state follows the same law for a short substep
     x = np.concatenate([q[0], qd[0]])
     h = 1e-6
-    K.flat_rk4(model.coefficients, x, *tau[0], 0.0, 0.0, 0.0, h, 1)
+    K.flat_advance(model.coefficients, x, tau[0], np.zeros(3), h, 1)
     np.testing.assert_allclose((x[3:] - qd[0]) / h, qdd[0], rtol=1e-4, atol=1e-4)
     # and without friction in the params, nothing changes (bit for bit)
     assert not ArmParams().has_friction

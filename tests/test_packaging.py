@@ -205,7 +205,7 @@ def test_the_wheel_ships_the_agents_and_the_hyperparameters(built):
     names = set(zipfile.ZipFile(wheel).namelist())
     missing = shipped_data_files() - names
     assert not missing, f"the wheel lacks {sorted(missing)}"
-    assert "uwmanip_gym/py.typed" in names and "agents/cli.py" in names
+    assert "uwmanip_gym/py.typed" in names and "uwmanip/cli.py" in names
     assert not any(n.startswith("tests/") for n in names)
 
 
@@ -259,7 +259,7 @@ def test_pretrained_always_lists_the_shipped_agents(tmp_path):
 
 
 @pytest.mark.parametrize("folder, files", [("track_ppo", ["model.zip"]), ("track_ppo", ["policy.json"]),
-                                           ("track_ppo_residual_tsmc", ["obs_rms.npz", "policy.json"]),
+                                           ("track_ppo_residual_tsmc_dob", ["obs_rms.npz", "policy.json"]),
                                            ("track_ppo", None)], ids=["model", "meta", "stats-and-meta", "folder"])
 def test_a_missing_shipped_agent_file_is_a_clear_error(tmp_path, folder, files):
     from agents.pretrained import SHIPPED_AGENTS, MissingAgentError, PretrainedAgents
@@ -334,7 +334,7 @@ def test_an_install_without_the_agent_files_fails_loudly(install_without_agents,
 def test_compare_fails_loudly_instead_of_dropping_the_missing_agents(install_without_agents, tmp_path):
     site, env = install_without_agents
     out = tmp_path / "out"
-    result = subprocess.run([sys.executable, "-m", "agents.cli", "compare", "--seeds", "1", "--tasks", "track",
+    result = subprocess.run([sys.executable, "-m", "uwmanip.cli", "compare", "--seeds", "1", "--tasks", "track",
                              "--no-figures", "--no-progress", "--out", str(out)], env=env, capture_output=True,
                             text=True, timeout=600, cwd=tmp_path)
     assert result.returncode == 2, result.stdout[-3000:]
@@ -444,9 +444,9 @@ def test_an_agent_saved_with_normalisation_refuses_to_load_without_its_statistic
     model = PPO("MlpPolicy", ErrorFeaturesWrapper(gym.make("UWManip-Track-v0")), seed=0, device="cpu",
                 policy_kwargs={"net_arch": [8]})
     rms = (np.zeros(21, dtype=np.float32), np.ones(21, dtype=np.float32))
-    AgentPolicy(model, rms, design=env, features=True).save(tmp_path / "p", "ppo")
-    AgentPolicy(model, None, design=env, features=True).save(tmp_path / "raw", "ppo")
-    assert AgentPolicy.load(tmp_path / "raw", design=env).obs_rms is None      # saved without: loads without
+    AgentPolicy(model, rms, env=env, features=True).save(tmp_path / "p", "ppo")
+    AgentPolicy(model, None, env=env, features=True).save(tmp_path / "raw", "ppo")
+    assert AgentPolicy.load(tmp_path / "raw", env=env).obs_rms is None      # saved without: loads without
     (tmp_path / "p" / "obs_rms.npz").unlink()
     with pytest.raises(FileNotFoundError, match="obs_rms.npz.*normalised"):
-        AgentPolicy.load(tmp_path / "p", design=env)
+        AgentPolicy.load(tmp_path / "p", env=env)

@@ -30,7 +30,7 @@ from agents.policy import ActorModel, AgentPolicy, InferenceModel  # noqa: E402
 from agents.rewards import TrainingReward, TrainingRewardVecEnv, TrainingRewardWrapper  # noqa: E402
 from agents.vec_env import make_sb3_vec_env  # noqa: E402
 from agents.vec_wrappers import ErrorFeatures  # noqa: E402
-from agent_checks import assert_vec_equals_singles  # noqa: E402
+from agent_checks import assert_vec_equals_singles, stage_of  # noqa: E402
 from uwmanip_gym import ObsLayout  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
@@ -38,6 +38,19 @@ TRACK = "UWManip-Track-v0"
 SHORT = dict(dt=0.05)                               # Track at dt 0.05: 140-step episodes
 STAGGER = dict(max_joint_speed=2.0, max_episode_steps=10)   # pushing sub-env 0 diverges, the others truncate
 Z3 = np.zeros(3)
+
+
+def feature_map(cfg) -> FeatureMap | None:
+    """The FeatureMap of a config's features stage, or None."""
+    spec = cfg.stage("features")
+    return None if spec is None else FeatureMap(**{k: v for k, v in spec.items() if k != "stage"})
+
+
+def features_entry(features: FeatureMap) -> dict:
+    """The policy.json entry of the features stage of that map."""
+    import dataclasses
+
+    return {"stage": "features", **({"kind": "errors"} if features.kind == "errors" else dataclasses.asdict(features))}
 
 
 def action_rate_only(weight: float = 1.0) -> TrainingReward:
@@ -465,10 +478,10 @@ def test_good_wrapper_arguments_load(tmp_path):
     path = _yaml(tmp_path, "    - agents.features.TaskScaledFeaturesWrapper: {e_fine: 0.005}\n"
                            "    - agents.rewards.TrainingRewardWrapper: {kind: exp, action_rate: 0.5}\n")
     cfg = load_config("ppo", TRACK, path)
-    assert cfg.feature_map() == FeatureMap("task_scaled", e_fine=0.005)
+    assert feature_map(cfg) == FeatureMap("task_scaled", e_fine=0.005)
     assert cfg.training_reward() == TrainingReward("exp", action_rate=0.5)
     cfg = load_config("ppo", TRACK, _yaml(tmp_path, "    - agents.features.ErrorFeaturesWrapper\n", "plain.yml"))
-    assert cfg.feature_map() == FeatureMap() and cfg.training_reward() is None
+    assert feature_map(cfg) == FeatureMap() and cfg.training_reward() is None
 
 
 @pytest.mark.parametrize("file, algo, env_id, weights", [
@@ -482,7 +495,7 @@ def test_shipped_recipes_use_task_scaled_features_and_the_abs_reward(file, algo,
     (ppo_smooth: action-rate weight 16; positioning PPO: velocity weight 20), rewards normalised and observations
     not."""
     cfg = load_config(algo, env_id, REPO / "agents" / "hyperparams" / file)
-    assert cfg.feature_map() == FeatureMap("task_scaled")
+    assert feature_map(cfg) == FeatureMap("task_scaled")
     assert cfg.training_reward() == TrainingReward("abs", **weights)
     assert cfg.normalize_kwargs() == {"norm_obs": False, "norm_reward": True}
 
@@ -589,14 +602,13 @@ def test_tiny_ppo_run_with_task_scaled_features_and_training_reward(tmp_path):
     walls = [row["wall_time_s"] for row in history]
     assert walls == sorted(walls) and walls[-1] > 0
     best_meta = json.loads((run / "best" / "policy.json").read_text())
-    assert best_meta["features"] == FeatureMap("task_scaled").to_json()
-    assert best_meta["features"]["kind"] == "task_scaled"
+    assert best_meta["pipeline"] == [features_entry(FeatureMap("task_scaled"))]
     assert best_meta["normalized_obs"] is False
     assert not (run / "best" / "obs_rms.npz").exists() and not (run / "final" / "obs_rms.npz").exists()
     best_row = max(history, key=lambda row: row["train_return"])
     assert best_meta["train_return"] == best_row["train_return"] and best_meta["timesteps"] == best_row["timesteps"]
     env = gym.make(TRACK)
-    policy = AgentPolicy.load(run / "best", design=env)
+    policy = AgentPolicy.load(run / "best", env=env)
     assert policy.features == FeatureMap("task_scaled") and policy.obs_rms is None
     obs, _ = env.reset(seed=1)
     a, _ = policy.predict(obs)
@@ -621,10 +633,11 @@ def test_inference_model_acts_like_the_full_model(tmp_path, algo):
     cls = {"ppo": PPO, "sac": SAC, "td3": TD3}[algo]
     model = cls("MlpPolicy", TaskScaledFeaturesWrapper(gym.make(TRACK, **SHORT), e_fine=0.02), seed=2,
                 device="cpu", policy_kwargs={"net_arch": [16, 16]})
-    AgentPolicy(model, design=env, features=features).save(tmp_path / "agent", algo)
-    assert json.loads((tmp_path / "agent" / "policy.json").read_text())["features"] == features.to_json()
-    fast = AgentPolicy.load(tmp_path / "agent", design=env)
-    full = AgentPolicy.load(tmp_path / "agent", design=env, trainable=True)
+    AgentPolicy(model, env=env, features=features).save(tmp_path / "agent", algo)
+    assert stage_of(json.loads((tmp_path / "agent" / "policy.json").read_text()), "features") == \
+        features_entry(features)
+    fast = AgentPolicy.load(tmp_path / "agent", env=env)
+    full = AgentPolicy.load(tmp_path / "agent", env=env, trainable=True)
     assert isinstance(fast.model, ActorModel) and isinstance(full.model, cls)
     assert fast.features == full.features == features
     obs, _ = env.reset(seed=3)
@@ -638,7 +651,7 @@ def test_inference_model_acts_like_the_full_model(tmp_path, algo):
     assert filecmp.cmp(tmp_path / "copy0.zip", tmp_path / "agent" / "model.zip", shallow=False)
     # without actor.npz: the torch inference model, whose arrays the policy takes from the network it loaded
     (tmp_path / "agent" / "actor.npz").unlink()
-    fast = AgentPolicy.load(tmp_path / "agent", design=env)
+    fast = AgentPolicy.load(tmp_path / "agent", env=env)
     assert isinstance(fast.model, InferenceModel) and fast.actor is not None
     np.testing.assert_array_equal(fast.predict(batch)[0], full.predict(batch)[0])
     # the raw SB3 predict of the inference model is that of the full one (float32 path)
@@ -664,8 +677,8 @@ def test_shipped_agents_inference_equals_trainable_load():
         env = gym.make(env_id)
         obs = np.stack([env.reset(seed=s)[0] for s in range(8)])
         start = np.ones(len(obs), dtype=bool)
-        fast = AgentPolicy.load(folder, design=env)
-        full = AgentPolicy.load(folder, design=env, trainable=True)
+        fast = AgentPolicy.load(folder, env=env)
+        full = AgentPolicy.load(folder, env=env, trainable=True)
         assert isinstance(fast.model, ActorModel) and full.actor is not None
         np.testing.assert_array_equal(fast.predict(obs, episode_start=start)[0],
                                       full.predict(obs, episode_start=start)[0], err_msg=str((env_id, name)))
@@ -680,7 +693,7 @@ from agents.policy import AgentPolicy
 from agents.pretrained import PRETRAINED
 env = gym.make("UWManip-Track-v0")
 if sys.argv[1] == "trainable":
-    policy = AgentPolicy.load(PRETRAINED[("UWManip-Track-v0", "ppo")], design=env, trainable=True)
+    policy = AgentPolicy.load(PRETRAINED[("UWManip-Track-v0", "ppo")], env=env, trainable=True)
 else:
     policy = load_pretrained("UWManip-Track-v0", "ppo", env)
 obs, _ = env.reset(seed=0)

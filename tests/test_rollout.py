@@ -15,7 +15,7 @@ from baselines import CONTROLLERS
 from uwmanip_gym.evaluation import evaluate
 from uwmanip_gym.rollout import TRACE_KEYS, is_batched, run_batch, run_episode
 
-POS, TRK = uwmanip_gym.ENV_IDS
+POS, TRK = (uwmanip_gym.registry.by_name(name).env_id for name in ("position", "track"))   # the paper's tasks
 SEEDS = [0, 5, 17]
 
 

@@ -129,7 +129,7 @@ def test_scale_grid_scales_only_the_chosen_fields():
 
 
 def test_sweep_command_refuses_a_bad_spec_before_starting(tmp_path, capsys):
-    from agents.cli import main
+    from uwmanip.cli import main
 
     bad = tmp_path / "bad.yml"
     bad.write_text(yaml.safe_dump(_spec(seeds=[1])))
@@ -139,7 +139,7 @@ def test_sweep_command_refuses_a_bad_spec_before_starting(tmp_path, capsys):
 
 
 def test_importing_agents_does_not_import_ray():
-    code = "import sys, agents, agents.sweep, agents.cli; print('ray' in sys.modules)"
+    code = "import sys, agents, agents.sweep, uwmanip.cli; print('ray' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
 
@@ -445,7 +445,7 @@ def test_interrupted_sweep_resumes_without_rerunning_and_reports_a_failed_trial(
     spec_file = tmp_path / "spec.yml"
     spec_file.write_text(yaml.safe_dump(RESUMABLE))
     out = tmp_path / "out"
-    proc = subprocess.Popen([sys.executable, "-m", "agents.cli", "sweep", str(spec_file), "--out", str(out),
+    proc = subprocess.Popen([sys.executable, "-m", "uwmanip.cli", "sweep", str(spec_file), "--out", str(out),
                              "--max-concurrent", "1", "--verbose", "0"], cwd=tmp_path,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:

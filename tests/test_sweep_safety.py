@@ -50,7 +50,7 @@ def _tree(folder: Path) -> dict[str, bytes]:
 
 # ---- item 3: --out and the trial folders ---------------------------------------------------------------------
 def test_a_new_sweep_refuses_a_folder_of_the_users_and_changes_nothing(tmp_path, monkeypatch, capsys, no_ray):
-    from agents.cli import main
+    from uwmanip.cli import main
 
     (tmp_path / "spec.yml").write_text("# my sweep, with comments\n" + yaml.safe_dump(_spec()))
     (tmp_path / "report.md").write_text("my report\n")
@@ -157,7 +157,7 @@ def _free_loopback_port() -> int:
 def test_an_address_where_nothing_listens_gives_up_after_the_timeout(tmp_path, capsys):
     import ray
 
-    from agents.cli import main
+    from uwmanip.cli import main
 
     if ray.is_initialized():
         pytest.skip("a Ray session of another test is open")
@@ -202,7 +202,7 @@ BOMBS = {       # 8 levels, as in the issue (351 MB of error message, 1.1 GB of 
 
 @pytest.mark.parametrize("where", list(BOMBS))
 def test_an_alias_bomb_is_refused_quickly_with_a_short_message(where, tmp_path, capsys):
-    from agents.cli import main
+    from uwmanip.cli import main
 
     spec = tmp_path / "bomb.yml"
     spec.write_text(BOMBS[where])

@@ -19,7 +19,7 @@ from stable_baselines3 import SAC
 from stable_baselines3.common.callbacks import BaseCallback
 
 import agents.pretrained
-from agents import cli
+from uwmanip import cli
 from agents.model_file import load_algorithm
 from agents.runs import load_replay_buffer, read_vec_normalize
 from agents.train import (EXPORT_FILES, TRAIN_SEED_BASE, TrainingInterrupted, check_export, export_policy,
@@ -129,19 +129,19 @@ def _fake_export(folder: Path, env_id=ENV, name="ppo", with_rms=True) -> None:
 
 
 def test_export_over_an_earlier_export_needs_overwrite(tmp_path, pretrained_root, capsys):
-    _fake_export(pretrained_root / "mine", with_rms=False)
+    _fake_export(pretrained_root / "track_mine", name="mine", with_rms=False)
     args = ["train", "--algo", "ppo", "--timesteps", "128", "--hyperparams", _tiny_config(tmp_path, "ppo"),
-            "--runs-dir", str(tmp_path / "runs"), "--no-progress", "--export", "mine"]
+            "--runs-dir", str(tmp_path / "runs"), "--no-progress", "--name", "mine", "--export"]
     assert cli.main(args) == 2
     assert "--overwrite" in capsys.readouterr().err
     assert not (tmp_path / "runs").exists()
     assert cli.main(args + ["--overwrite"]) == 0
-    dst = pretrained_root / "mine"
+    dst = pretrained_root / "track_mine"
     assert sorted(p.name for p in dst.iterdir()) == sorted(EXPORT_FILES)
     assert (dst / "model.zip").read_bytes() != b"old model"
     meta = json.loads((dst / "policy.json").read_text())
-    assert meta["env_id"] == ENV and meta["name"] == "ppo" and meta["trained_timesteps"] == 128
-    assert [p.name for p in pretrained_root.iterdir()] == ["mine"], "no temporary folder is left behind"
+    assert meta["env_id"] == ENV and meta["name"] == "mine" and meta["trained_timesteps"] == 128
+    assert [p.name for p in pretrained_root.iterdir()] == ["track_mine"], "no temporary folder is left behind"
 
 
 def test_export_to_a_new_name_and_stale_files(tmp_path, pretrained_root):
@@ -235,7 +235,7 @@ def test_keyboard_interrupt_and_resume_keep_the_sac_replay_buffer(tmp_path):
 def test_ctrl_c_in_the_command_exits_130_and_resume_continues(tmp_path):
     """A real SIGINT to `uwmanip train` in a subprocess, then `uwmanip train --resume`."""
     runs = tmp_path / "runs"
-    cmd = [sys.executable, "-m", "agents.cli", "train", "--algo", "ppo", "--timesteps", "1000000",
+    cmd = [sys.executable, "-m", "uwmanip.cli", "train", "--algo", "ppo", "--timesteps", "1000000",
            "--hyperparams", _tiny_config(tmp_path, "ppo"), "--runs-dir", str(runs), "--no-progress",
            "--eval-every", "256"]
     log = tmp_path / "stderr.txt"
@@ -417,12 +417,14 @@ def test_name_and_randomize_reach_the_run_and_the_export(tmp_path, pretrained_ro
             "--runs-dir", str(runs), "--no-progress"]
     assert cli.main(args + ["--name", "PPO smooth"]) == 2
     assert "name must be" in capsys.readouterr().err and not runs.exists()
-    assert cli.main(args + ["--name", "ppo-smooth", "--randomize", "--export", "mine"]) == 0
+    assert cli.main(args + ["--name", "ppo-smooth", "--randomize", "--export", "mine"]) == 2
+    assert "ships as agents/pretrained/track_ppo_smooth" in capsys.readouterr().err and not runs.exists()
+    assert cli.main(args + ["--name", "ppo-smooth", "--randomize", "--export"]) == 0
     (run,) = runs.iterdir()
     assert run.name.startswith(f"{ENV}__ppo-smooth__0__")
     meta = _meta(run)
     assert meta["name"] == "ppo-smooth" and meta["env_kwargs"] == {"randomize": True}
-    shipped = json.loads((pretrained_root / "mine" / "policy.json").read_text())
+    shipped = json.loads((pretrained_root / "track_ppo_smooth" / "policy.json").read_text())
     assert (shipped["env_id"], shipped["name"]) == (ENV, "ppo-smooth")
     with pytest.raises(ValueError, match="keeps its name"):
         train(resume=run, name="other")

@@ -1,6 +1,7 @@
 """uwmanip-gym: a Gymnasium benchmark of the 3-DOF underwater manipulator of Venkatesan, Mohan & Kim (2014).
 
-``import uwmanip_gym`` registers ``UWManip-Position-v0`` (Table III) and ``UWManip-Track-v0`` (Table IV).
+``import uwmanip_gym`` registers every env id of ``uwmanip_gym.registry`` (today ``UWManip-Position-v0``, Table III,
+and ``UWManip-Track-v0``, Table IV).
 """
 
 # The one version string: pyproject.toml reads it ([tool.setuptools.dynamic]) by parsing this file, so it must
@@ -25,12 +26,15 @@ from uwmanip_gym.params import ArmParams  # noqa: E402
 from uwmanip_gym.tasks import PAPER_POSITIONING, PathTask, SetpointTask, paper_path  # noqa: E402
 
 __all__ = ["ENV_IDS", "PAPER_POSITIONING", "PROFILES", "ArmModel", "ArmParams", "DisturbanceConfig", "ObsLayout",
-           "PathTask", "SetpointTask", "paper_path", "unpack_obs"]
+           "PathTask", "SetpointTask", "paper_path", "registry", "unpack_obs"]
 
-ENV_IDS = ("UWManip-Position-v0", "UWManip-Track-v0")
+from uwmanip_gym import registry  # noqa: E402
+
+ENV_IDS = registry.env_ids()        # every registered id, from the one table (uwmanip_gym/registry.py)
 
 # No max_episode_steps (no TimeLimit): an env truncates its episodes when its task's duration has elapsed,
 # round(duration / dt) steps (500 and 700 at the default dt), which it reports as env.spec.max_episode_steps.
-for _id, _task in (("UWManip-Position-v0", "position"), ("UWManip-Track-v0", "track")):
-    register(id=_id, entry_point="uwmanip_gym.envs:UWManipEnv",
-             vector_entry_point="uwmanip_gym.envs:UWManipVectorEnv", kwargs={"task": _task})
+for _entry in registry.TASKS:
+    _robot = registry.ROBOTS[_entry.robot]
+    register(id=_entry.env_id, entry_point=_robot.entry_point, vector_entry_point=_robot.vector_entry_point,
+             kwargs=dict(_entry.kwargs))

@@ -19,9 +19,9 @@ import math
 from numba import njit, prange
 
 from uwmanip_gym import portable as pm
-from uwmanip_gym._kernels import (arm_trig, coriolis_entries, friction_torque, gravity_entries, has_friction,
-                                  hydro_entries, integrate, mass_entries, plant_accelerations, reference, signum,
-                                  smooth_accelerations, smooth_rk4, strip_normal_speeds, tip_position)
+from uwmanip_gym._kernels import (STICK_SLIP, JointState, Torque, Water, accelerations, advance, arm_trig,
+                                  coriolis_entries, friction_torque, gravity_entries, has_friction, hydro_entries,
+                                  mass_entries, reference, signum, steady_water, strip_normal_speeds, tip_position)
 from uwmanip_gym.layouts import EPISODE, N_STRIPS, N_WAVES, OBS_ENCODER, OBS_FULL, STEP_RECORD
 from uwmanip_gym.streams import counter_normal_pair, normal3
 
@@ -38,6 +38,30 @@ def _plant(e, k):
 
 
 @njit(cache=True)
+def _ocean_physics(plant, fl):
+    """Whether a step of the plant in the water motion fl (a FLOW record) needs the ocean physics' terms (joint
+    friction, lift, the waves' acceleration); else it takes -v0's path, with those terms compiled out."""
+    return fl.lifting or fl.accelerating or has_friction(plant)
+
+
+@njit(cache=True, inline='always')
+def _water(fl):
+    """The :class:`~uwmanip_gym._kernels.Water` record of a FLOW record."""
+    return Water(fl.v[0], fl.v[1], fl.v[2], fl.a[0], fl.a[1], fl.a[2], fl.lift)
+
+
+@njit(cache=True)
+def _plant_accelerations(plant, state, torque, fl):
+    """qdd of the true plant at a JointState under a Torque in the water motion fl (a FLOW record), with the joints'
+    friction modes decided at that state: the ocean physics' terms when the step needs them, else -v0's (the
+    dispatch of step_one). A function of its own: inlined into _lumped_disturbance, the two calls cost its cold
+    compile some 5 s more (LLVM's memory churn)."""
+    if _ocean_physics(plant, fl):
+        return accelerations(plant, state, torque, _water(fl), friction=STICK_SLIP, lifting=True, accelerating=True)
+    return accelerations(plant, state, torque, steady_water(fl.v[0], fl.v[1], fl.v[2]))
+
+
+@njit(cache=True)
 def _lumped_disturbance(e, plant, r):
     """tau_dis = M_nom qdd + C_nom qd + D_nom(qd, still water) + G_nom + F_nom(qd) - tau_cmd at the true qdd,
     written to r.
@@ -47,12 +71,8 @@ def _lumped_disturbance(e, plant, r):
     st = e.state
     x = st.x
     fl = st.flow_last
-    if fl.lifting or fl.accelerating or has_friction(plant):
-        a1, a2, a3 = plant_accelerations(plant, x[0], x[1], x[2], x[3], x[4], x[5], st.tau[0], st.tau[1],
-                                         st.tau[2], fl.v[0], fl.v[1], fl.v[2], fl.lift, fl.a[0], fl.a[1], fl.a[2])
-    else:
-        a1, a2, a3 = smooth_accelerations(plant, x[0], x[1], x[2], x[3], x[4], x[5], st.tau[0], st.tau[1],
-                                          st.tau[2], fl.v[0], fl.v[1], fl.v[2])
+    a1, a2, a3 = _plant_accelerations(plant, JointState(x[0], x[1], x[2], x[3], x[4], x[5]),
+                                      Torque(st.tau[0], st.tau[1], st.tau[2]), fl)
     nom = e.nominal
     s1, c1, s2, c2, s3, c3, s23, c23 = arm_trig(x[0], x[1], x[2])
     m11, m22, m23, m33 = mass_entries(nom, s2, c2, s3, c3, s23, c23)
@@ -234,11 +254,12 @@ def step_one(episode, action, record, obs):
     x = st.x
     x0, x1, x2, x3, x4, x5 = x[0], x[1], x[2], x[3], x[4], x[5]
     plant = _plant(e, k)
-    if fl.lifting or fl.accelerating or has_friction(plant):
-        integrate(plant, x, st.tau[0], st.tau[1], st.tau[2], fl.v[0], fl.v[1], fl.v[2], fl.lift, fl.a[0], fl.a[1],
-                  fl.a[2], cfg.dt, cfg.substeps)
+    torque = Torque(st.tau[0], st.tau[1], st.tau[2])
+    if _ocean_physics(plant, fl):
+        advance(plant, x, torque, _water(fl), cfg.dt, cfg.substeps, friction=STICK_SLIP, lifting=True,
+                accelerating=True)
     else:                                         # the same, with the terms that are zero compiled out
-        smooth_rk4(plant, x, st.tau[0], st.tau[1], st.tau[2], fl.v[0], fl.v[1], fl.v[2], cfg.dt, cfg.substeps)
+        advance(plant, x, torque, steady_water(fl.v[0], fl.v[1], fl.v[2]), cfg.dt, cfg.substeps)
     status = STATUS_OK
     for i in range(6):
         limit = cfg.qd_max if i >= 3 else Q_MAX

@@ -10,11 +10,19 @@ Frames: joint 1 turns the vertical plane of links 2 and 3 about the world z axis
 orthonormal triad (r, t, z): r the horizontal direction of the plane, t = z x r the horizontal normal of the
 plane, z vertical. Link directions are u_k = (cos psi_k, 0, sin psi_k) with psi_2 = q2, psi_3 = q2 + q3, and
 n_k = (-sin psi_k, 0, cos psi_k) their in-plane normals.
+
+The forward dynamics have two entry points, :func:`accelerations` (qdd at a state) and :func:`advance` (RK4 over
+a control period). Both take records: a :class:`JointState` (or the state vector x), a :class:`Torque` and a
+:class:`Water`; which terms of the equation of motion are compiled in is said by the keyword flags ``friction``
+(:data:`NO_FRICTION`, :data:`SLIDING`, :data:`STICK_SLIP`), ``lifting`` and ``accelerating``. Pass them as
+constants: both functions are inlined into their caller, where numba prunes the branches of the terms left out,
+so each call compiles only the physics it has (docs/model.md, section 8).
 """
 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -110,6 +118,50 @@ def gravity_entries(c, c2, c23):
     return c.G2 * c2 + g3, g3
 
 
+# ---- the records of the forward dynamics -----------------------------------------------------------------------
+class JointState(NamedTuple):
+    """The arm's state at one instant."""
+    q1: float                   # joint angles [rad]: q1 the column's yaw, q2 the shoulder, q3 the elbow
+    q2: float
+    q3: float
+    qd1: float                  # joint rates [rad/s]
+    qd2: float
+    qd3: float
+
+
+class Torque(NamedTuple):
+    """The torques that act on the joints (held over an :func:`advance`)."""
+    tau1: float                 # [N m]
+    tau2: float
+    tau3: float
+
+
+class Water(NamedTuple):
+    """The water's motion at the arm, uniform over it and held over an :func:`advance` (docs/model.md, sections 6
+    and 12). A field is read only when its term is on: ``ax, ay, az`` with ``accelerating``, ``lift`` with
+    ``lifting``; :func:`steady_water` fills them for water that has neither."""
+    vx: float                   # water velocity (current plus waves), world frame [m/s]
+    vy: float
+    vz: float
+    ax: float                   # water acceleration (the waves'), world frame [m/s^2]
+    ay: float
+    az: float
+    lift: np.ndarray            # lift factor rho C_L r_k sin(phase) of each strip, [link 2 or 3, strip] [kg/m^2]
+
+
+# The joints' friction law, a flag of accelerations and advance (docs/model.md, section 12.1):
+NO_FRICTION = 0                 # none (the arm has no friction, or it is left out)
+SLIDING = 1                     # F_i = Fc_i sign(qd_i) + Fv_i qd_i, sign(0) = 0: ArmModel.forward_dynamics
+STICK_SLIP = 2                  # a joint at rest sticks while its friction can hold it, else breaks away
+_NO_MODES = (False, False, False, 0.0, 0.0, 0.0)     # friction modes (stuck1..3, slip1..3) of a frictionless arm
+
+
+@njit(cache=True, inline='always')
+def steady_water(vx, vy, vz):
+    """:class:`Water` moving at the velocity (vx, vy, vz) [m/s] without acceleration and without lift."""
+    return Water(vx, vy, vz, 0.0, 0.0, 0.0, _NO_LIFT)
+
+
 # ---- hydrodynamics (Morison strip theory) ---------------------------------------------------------------------
 @njit(cache=True)
 def _strip_force(c, kd, kf, ur, uz, wr, wt, wz, lift, lifting):
@@ -196,12 +248,13 @@ def _froude_krylov_entries(c, s1, c1, s2, c2, s23, c23, ax, ay, az):
 
 
 @njit(cache=True)
-def _hydro(c, s1, c1, s2, c2, s23, c23, qd1, qd2, qd3, vx, vy, vz, lift, lifting, ax, ay, az, accelerating):
-    """Generalized hydrodynamic forces Q of the water velocity v, with per-strip lift factors lift[link, strip]
-    (when lifting) and the Froude-Krylov force of the water acceleration a (when accelerating)."""
-    q1, q2, q3 = _drag_entries(c, s1, c1, s2, c2, s23, c23, qd1, qd2, qd3, vx, vy, vz, lift, lifting)
+def _hydro(c, s1, c1, s2, c2, s23, c23, qd1, qd2, qd3, water, lifting, accelerating):
+    """Generalized hydrodynamic forces Q of the :class:`Water` motion: drag in its velocity, with ``lifting`` the
+    lift of its strip factors, with ``accelerating`` the Froude-Krylov force of its acceleration."""
+    q1, q2, q3 = _drag_entries(c, s1, c1, s2, c2, s23, c23, qd1, qd2, qd3, water.vx, water.vy, water.vz,
+                               water.lift, lifting)
     if accelerating:
-        k1, k2, k3 = _froude_krylov_entries(c, s1, c1, s2, c2, s23, c23, ax, ay, az)
+        k1, k2, k3 = _froude_krylov_entries(c, s1, c1, s2, c2, s23, c23, water.ax, water.ay, water.az)
         q1 += k1
         q2 += k2
         q3 += k3
@@ -261,17 +314,16 @@ def friction_torque(c, i, qd, slip):
 
 # ---- forward dynamics and integration -------------------------------------------------------------------------
 @njit(cache=True, inline='always')
-def _net_torques(c, q1, q2, q3, qd1, qd2, qd3, t1, t2, t3, vx, vy, vz, lift, lifting, ax, ay, az, accelerating):
+def _net_torques(c, state, torque, water, lifting, accelerating):
     """Mass entries and the torque r = tau + Q - C qd - G that accelerates the arm, friction left out."""
-    s1, c1, s2, c2, s3, c3, s23, c23 = arm_trig(q1, q2, q3)
+    s1, c1, s2, c2, s3, c3, s23, c23 = arm_trig(state.q1, state.q2, state.q3)
     m11, m22, m23, m33 = mass_entries(c, s2, c2, s3, c3, s23, c23)
-    h1, h2, h3 = coriolis_entries(c, s2, c2, s3, c3, s23, c23, qd1, qd2, qd3)
+    h1, h2, h3 = coriolis_entries(c, s2, c2, s3, c3, s23, c23, state.qd1, state.qd2, state.qd3)
     g2, g3 = gravity_entries(c, c2, c23)
-    f1, f2, f3 = _hydro(c, s1, c1, s2, c2, s23, c23, qd1, qd2, qd3, vx, vy, vz, lift, lifting, ax, ay, az,
-                        accelerating)
-    r1 = t1 + f1 - h1
-    r2 = t2 + f2 - h2 - g2
-    r3 = t3 + f3 - h3 - g3
+    f1, f2, f3 = _hydro(c, s1, c1, s2, c2, s23, c23, state.qd1, state.qd2, state.qd3, water, lifting, accelerating)
+    r1 = torque.tau1 + f1 - h1
+    r2 = torque.tau2 + f2 - h2 - g2
+    r3 = torque.tau3 + f3 - h3 - g3
     return m11, m22, m23, m33, r1, r2, r3
 
 
@@ -364,95 +416,82 @@ def _friction_modes(c, m11, m22, m23, m33, r1, r2, r3, qd1, qd2, qd3):
 
 
 @njit(cache=True, inline='always')
-def _accelerations_modes(c, q1, q2, q3, qd1, qd2, qd3, t1, t2, t3, vx, vy, vz, lift, lifting, ax, ay, az,
-                         accelerating, friction, modes):
+def _accelerations_modes(c, state, torque, water, lifting, accelerating, friction, modes):
     """Joint accelerations for given friction modes (stuck joints held, sliding ones with their kinetic friction),
     or without friction."""
-    m11, m22, m23, m33, r1, r2, r3 = _net_torques(c, q1, q2, q3, qd1, qd2, qd3, t1, t2, t3, vx, vy, vz, lift,
-                                                  lifting, ax, ay, az, accelerating)
+    m11, m22, m23, m33, r1, r2, r3 = _net_torques(c, state, torque, water, lifting, accelerating)
     if not friction:
         return _solve(m11, m22, m23, m33, r1, r2, r3, False, False, False)
     stuck1, stuck2, stuck3, p1, p2, p3 = modes
     if not stuck1:
-        r1 -= friction_torque(c, 0, qd1, p1)
+        r1 -= friction_torque(c, 0, state.qd1, p1)
     if not stuck2:
-        r2 -= friction_torque(c, 1, qd2, p2)
+        r2 -= friction_torque(c, 1, state.qd2, p2)
     if not stuck3:
-        r3 -= friction_torque(c, 2, qd3, p3)
+        r3 -= friction_torque(c, 2, state.qd3, p3)
     return _solve(m11, m22, m23, m33, r1, r2, r3, stuck1, stuck2, stuck3)
 
 
-@njit(cache=True, inline="always")
-def _plant_accelerations(c, q1, q2, q3, qd1, qd2, qd3, t1, t2, t3, vx, vy, vz, lift, lifting, ax, ay, az,
-                         accelerating, friction):
-    m11, m22, m23, m33, r1, r2, r3 = _net_torques(c, q1, q2, q3, qd1, qd2, qd3, t1, t2, t3, vx, vy, vz, lift,
-                                                  lifting, ax, ay, az, accelerating)
-    if not friction:
-        return _solve(m11, m22, m23, m33, r1, r2, r3, False, False, False)
-    modes, r = _friction_modes(c, m11, m22, m23, m33, r1, r2, r3, qd1, qd2, qd3)
-    return _solve(m11, m22, m23, m33, r[0], r[1], r[2], modes[0], modes[1], modes[2])
+@njit(cache=True, inline='always')
+def accelerations(c, state, torque, water, friction=NO_FRICTION, lifting=False, accelerating=False):
+    """Joint accelerations (qdd1, qdd2, qdd3) [rad/s^2] of M qdd + C qd + G + F = tau + Q at a :class:`JointState`
+    under a :class:`Torque` in a :class:`Water` motion (c: a COEFFICIENTS record).
+
+    Q holds the drag, skin friction and linear damping in the water velocity; the flags add the other terms
+    (pass constants: numba then compiles only the terms that are on):
+        friction: the joints' friction law: NO_FRICTION; SLIDING, F = Fc sign(qd) + Fv qd with sign(0) = 0
+            (ArmModel.forward_dynamics), left out at run time if the arm has no friction; STICK_SLIP, each joint
+            at rest sticks while its friction can hold it, the others slide (the plant of the env: the law
+            :func:`advance` integrates, docs/model.md 12.1).
+        lifting: the vortex-induced lift of the strip factors ``water.lift``.
+        accelerating: the Froude-Krylov force of the water acceleration ``(water.ax, water.ay, water.az)``.
+    """
+    if friction == STICK_SLIP:
+        m11, m22, m23, m33, r1, r2, r3 = _net_torques(c, state, torque, water, lifting, accelerating)
+        modes, r = _friction_modes(c, m11, m22, m23, m33, r1, r2, r3, state.qd1, state.qd2, state.qd3)
+        return _solve(m11, m22, m23, m33, r[0], r[1], r[2], modes[0], modes[1], modes[2])
+    if friction == SLIDING:                   # at run time: an arm without friction computes as NO_FRICTION
+        modes = (False, False, False, signum(state.qd1), signum(state.qd2), signum(state.qd3))
+        return _accelerations_modes(c, state, torque, water, lifting, accelerating, has_friction(c), modes)
+    return _accelerations_modes(c, state, torque, water, lifting, accelerating, False, _NO_MODES)
 
 
-@njit(cache=True)
-def plant_accelerations(c, q1, q2, q3, qd1, qd2, qd3, t1, t2, t3, vx, vy, vz, lift, ax, ay, az):
-    """Joint accelerations of the plant at a state in a water motion (velocity v, per-strip lift factors, water
-    acceleration a; zeros where an effect is off), friction modes decided there (stick-slip included)."""
-    return _plant_accelerations(c, q1, q2, q3, qd1, qd2, qd3, t1, t2, t3, vx, vy, vz, lift, True, ax, ay, az, True,
-                                True)
+@njit(cache=True, inline='always')
+def advance(c, x, torque, water, dt, nsub, friction=NO_FRICTION, lifting=False, accelerating=False):
+    """Advance the state x = (q1, q2, q3, qd1, qd2, qd3) [rad, rad/s] in place by dt [s] with nsub classical RK4
+    steps, under a :class:`Torque` in a :class:`Water` motion, both held (c: a COEFFICIENTS record).
 
-
-@njit(cache=True)
-def smooth_accelerations(c, q1, q2, q3, qd1, qd2, qd3, t1, t2, t3, vx, vy, vz):
-    """:func:`plant_accelerations` without friction, lift and water acceleration, those terms compiled out."""
-    return _plant_accelerations(c, q1, q2, q3, qd1, qd2, qd3, t1, t2, t3, vx, vy, vz, _NO_LIFT, False, 0.0, 0.0,
-                                0.0, False, False)
-
-
-@njit(cache=True)
-def accelerations(c, q1, q2, q3, qd1, qd2, qd3, t1, t2, t3, vx, vy, vz):
-    """Joint accelerations qdd of M qdd + C qd + G + F(qd) = tau + Q(q, qd, v), with the sliding friction law
-    F_i = Fc_i sign(qd_i) + Fv_i qd_i (sign(0) = 0; ArmModel.forward_dynamics)."""
-    modes = (False, False, False, signum(qd1), signum(qd2), signum(qd3))
-    return _accelerations_modes(c, q1, q2, q3, qd1, qd2, qd3, t1, t2, t3, vx, vy, vz, _NO_LIFT, False, 0.0, 0.0,
-                                0.0, False, has_friction(c), modes)
-
-
-@njit(cache=True, inline="always")
-def _integrate(c, x, t1, t2, t3, vx, vy, vz, lift, lifting, ax, ay, az, accelerating, friction, dt, nsub):
-    """Advance x = (q, qd) in place by dt with nsub classical RK4 steps; torque and water motion held.
-
-    The one integrator, inlined where it is called with its switches as constants, so that each caller compiles
-    only the terms it has: ``lifting`` the lift of the strip factors ``lift``, ``accelerating`` the Froude-Krylov
-    force of the water acceleration a, ``friction`` the joints' friction with stick-slip: each substep first decides
-    which joints stick (they stay exactly at rest) and which way the others slide (their Coulomb torque is held for
-    the substep); a sliding joint whose rate reaches or crosses zero in a substep ends it at rest, where the next
-    substep decides again (docs/model.md, 12.1). With the switches off it is -v0's arithmetic exactly."""
+    The flags are those of :func:`accelerations` (constants: the terms that are off are compiled out; with all
+    off this is -v0's arithmetic exactly). The friction law is NO_FRICTION or STICK_SLIP (SLIDING raises: under it
+    a joint never comes to rest). With STICK_SLIP each substep first decides which joints stick (they stay
+    exactly at rest) and which way the others slide (their Coulomb torque is held for the substep); a sliding
+    joint whose rate reaches or crosses zero in a substep ends it at rest, where the next substep decides again
+    (docs/model.md, 12.1)."""
+    if friction == SLIDING:
+        raise ValueError("advance integrates joint friction with the STICK_SLIP law")
     h = dt / nsub
     q1, q2, q3, w1, w2, w3 = x[0], x[1], x[2], x[3], x[4], x[5]
     for _ in range(nsub):
-        if friction:
-            m11, m22, m23, m33, f1, f2, f3 = _net_torques(c, q1, q2, q3, w1, w2, w3, t1, t2, t3, vx, vy, vz, lift,
-                                                          lifting, ax, ay, az, accelerating)
+        if friction == STICK_SLIP:
+            m11, m22, m23, m33, f1, f2, f3 = _net_torques(c, JointState(q1, q2, q3, w1, w2, w3), torque, water,
+                                                          lifting, accelerating)
             modes, r = _friction_modes(c, m11, m22, m23, m33, f1, f2, f3, w1, w2, w3)
             a1, a2, a3 = _solve(m11, m22, m23, m33, r[0], r[1], r[2], modes[0], modes[1], modes[2])
         else:
-            modes = (False, False, False, 0.0, 0.0, 0.0)
-            a1, a2, a3 = _accelerations_modes(c, q1, q2, q3, w1, w2, w3, t1, t2, t3, vx, vy, vz, lift, lifting,
-                                              ax, ay, az, accelerating, False, modes)
-        b1, b2, b3 = _accelerations_modes(c, q1 + 0.5 * h * w1, q2 + 0.5 * h * w2, q3 + 0.5 * h * w3,
-                                          w1 + 0.5 * h * a1, w2 + 0.5 * h * a2, w3 + 0.5 * h * a3,
-                                          t1, t2, t3, vx, vy, vz, lift, lifting, ax, ay, az, accelerating,
-                                          friction, modes)
+            modes = _NO_MODES
+            a1, a2, a3 = _accelerations_modes(c, JointState(q1, q2, q3, w1, w2, w3), torque, water, lifting,
+                                              accelerating, False, modes)
+        b1, b2, b3 = _accelerations_modes(c, JointState(q1 + 0.5 * h * w1, q2 + 0.5 * h * w2, q3 + 0.5 * h * w3,
+                                                        w1 + 0.5 * h * a1, w2 + 0.5 * h * a2, w3 + 0.5 * h * a3),
+                                          torque, water, lifting, accelerating, friction == STICK_SLIP, modes)
         u1, u2, u3 = w1 + 0.5 * h * a1, w2 + 0.5 * h * a2, w3 + 0.5 * h * a3     # stage-2 rates
-        d1, d2, d3 = _accelerations_modes(c, q1 + 0.5 * h * u1, q2 + 0.5 * h * u2, q3 + 0.5 * h * u3,
-                                          w1 + 0.5 * h * b1, w2 + 0.5 * h * b2, w3 + 0.5 * h * b3,
-                                          t1, t2, t3, vx, vy, vz, lift, lifting, ax, ay, az, accelerating,
-                                          friction, modes)
+        d1, d2, d3 = _accelerations_modes(c, JointState(q1 + 0.5 * h * u1, q2 + 0.5 * h * u2, q3 + 0.5 * h * u3,
+                                                        w1 + 0.5 * h * b1, w2 + 0.5 * h * b2, w3 + 0.5 * h * b3),
+                                          torque, water, lifting, accelerating, friction == STICK_SLIP, modes)
         r1, r2, r3 = w1 + 0.5 * h * b1, w2 + 0.5 * h * b2, w3 + 0.5 * h * b3     # stage-3 rates
-        e1, e2, e3 = _accelerations_modes(c, q1 + h * r1, q2 + h * r2, q3 + h * r3,
-                                          w1 + h * d1, w2 + h * d2, w3 + h * d3,
-                                          t1, t2, t3, vx, vy, vz, lift, lifting, ax, ay, az, accelerating,
-                                          friction, modes)
+        e1, e2, e3 = _accelerations_modes(c, JointState(q1 + h * r1, q2 + h * r2, q3 + h * r3,
+                                                        w1 + h * d1, w2 + h * d2, w3 + h * d3),
+                                          torque, water, lifting, accelerating, friction == STICK_SLIP, modes)
         s1, s2, s3 = w1 + h * d1, w2 + h * d2, w3 + h * d3                      # stage-4 rates
         q1 += h / 6.0 * (w1 + 2.0 * u1 + 2.0 * r1 + s1)
         q2 += h / 6.0 * (w2 + 2.0 * u2 + 2.0 * r2 + s2)
@@ -460,7 +499,7 @@ def _integrate(c, x, t1, t2, t3, vx, vy, vz, lift, lifting, ax, ay, az, accelera
         w1 += h / 6.0 * (a1 + 2.0 * b1 + 2.0 * d1 + e1)
         w2 += h / 6.0 * (a2 + 2.0 * b2 + 2.0 * d2 + e2)
         w3 += h / 6.0 * (a3 + 2.0 * b3 + 2.0 * d3 + e3)
-        if friction:                              # a sliding joint that reached or crossed rest stops there
+        if friction == STICK_SLIP:                # a sliding joint that reached or crossed rest stops there
             if c.coulomb[0] > 0.0 and not modes[0] and w1 * modes[3] <= 0.0:
                 w1 = 0.0
             if c.coulomb[1] > 0.0 and not modes[1] and w2 * modes[4] <= 0.0:
@@ -468,30 +507,6 @@ def _integrate(c, x, t1, t2, t3, vx, vy, vz, lift, lifting, ax, ay, az, accelera
             if c.coulomb[2] > 0.0 and not modes[2] and w3 * modes[5] <= 0.0:
                 w3 = 0.0
     x[0], x[1], x[2], x[3], x[4], x[5] = q1, q2, q3, w1, w2, w3
-
-
-@njit(cache=True)
-def integrate(c, x, t1, t2, t3, vx, vy, vz, lift, ax, ay, az, dt, nsub):
-    """Advance the plant x = (q, qd) in place by dt with nsub RK4 steps in a water motion (velocity v, per-strip
-    lift factors, water acceleration a; zeros where an effect is off), with the joints' friction and stick-slip."""
-    _integrate(c, x, t1, t2, t3, vx, vy, vz, lift, True, ax, ay, az, True, True, dt, nsub)
-
-
-@njit(cache=True)
-def smooth_rk4(c, x, t1, t2, t3, vx, vy, vz, dt, nsub):
-    """:func:`integrate` for an arm without friction in water without lift or acceleration: the same arithmetic
-    with those terms compiled out (the fast path of -v0's profiles)."""
-    _integrate(c, x, t1, t2, t3, vx, vy, vz, _NO_LIFT, False, 0.0, 0.0, 0.0, False, False, dt, nsub)
-
-
-@njit(cache=True)
-def rk4(c, x, t1, t2, t3, vx, vy, vz, dt, nsub):
-    """Advance x = (q, qd) in place by dt with nsub classical RK4 steps in the water velocity v (no lift, no
-    wave acceleration; joint friction with stick-slip if the arm has it); torque and water velocity held."""
-    if has_friction(c):
-        integrate(c, x, t1, t2, t3, vx, vy, vz, _NO_LIFT, 0.0, 0.0, 0.0, dt, nsub)
-    else:
-        smooth_rk4(c, x, t1, t2, t3, vx, vy, vz, dt, nsub)
 
 
 # ---- kinematics -----------------------------------------------------------------------------------------------
@@ -647,9 +662,17 @@ def flat_reference(coef, task, t, q_ref, qd_ref, qdd_ref, ee_ref):
 
 
 @njit(cache=True)
-def flat_rk4(coef, x, t1, t2, t3, vx, vy, vz, dt, nsub):
-    """:func:`rk4` of a coefficient buffer (``ArmModel.coefficients``)."""
-    rk4(coef.view(COEFFICIENTS)[0], x, t1, t2, t3, vx, vy, vz, dt, nsub)
+def flat_advance(coef, x, tau, v, dt, nsub):
+    """:func:`advance` of a coefficient buffer (``ArmModel.coefficients``): x (6,) in place, under the torque tau
+    (3,) [N m] in water of velocity v (3,) [m/s] without acceleration or lift, with the arm's friction (STICK_SLIP)
+    if it has any."""
+    c = coef.view(COEFFICIENTS)[0]
+    torque = Torque(tau[0], tau[1], tau[2])
+    water = steady_water(v[0], v[1], v[2])
+    if has_friction(c):
+        advance(c, x, torque, water, dt, nsub, friction=STICK_SLIP)
+    else:
+        advance(c, x, torque, water, dt, nsub)
 
 
 @njit(cache=True)
@@ -659,5 +682,5 @@ def flat_water_forces(coef, q, qd, v, lift, lifting, a, accelerating, out):
     coefficient buffer, written to out."""
     c = coef.view(COEFFICIENTS)[0]
     s1, c1, s2, c2, _, _, s23, c23 = arm_trig(q[0], q[1], q[2])
-    out[0], out[1], out[2] = _hydro(c, s1, c1, s2, c2, s23, c23, qd[0], qd[1], qd[2], v[0], v[1], v[2], lift, lifting,
-                                    a[0], a[1], a[2], accelerating)
+    water = Water(v[0], v[1], v[2], a[0], a[1], a[2], lift)
+    out[0], out[1], out[2] = _hydro(c, s1, c1, s2, c2, s23, c23, qd[0], qd[1], qd[2], water, lifting, accelerating)

@@ -16,6 +16,7 @@ from numba import njit
 
 from uwmanip_gym import _kernels as K
 from uwmanip_gym import portable as pm
+from uwmanip_gym._kernels import SLIDING
 from uwmanip_gym.layouts import COEFFICIENTS, field_slice, words
 from uwmanip_gym.params import ArmParams
 
@@ -202,8 +203,8 @@ def _forward_batch(coef, q, qd, tau, v, out):
     c = coef.view(COEFFICIENTS)[0]
     for n in range(q.shape[0]):
         out[n, 0], out[n, 1], out[n, 2] = K.accelerations(
-            c, q[n, 0], q[n, 1], q[n, 2], qd[n, 0], qd[n, 1], qd[n, 2],
-            tau[n, 0], tau[n, 1], tau[n, 2], v[n, 0], v[n, 1], v[n, 2])
+            c, K.JointState(q[n, 0], q[n, 1], q[n, 2], qd[n, 0], qd[n, 1], qd[n, 2]),
+            K.Torque(tau[n, 0], tau[n, 1], tau[n, 2]), K.steady_water(v[n, 0], v[n, 1], v[n, 2]), friction=SLIDING)
 
 
 @njit(cache=True)

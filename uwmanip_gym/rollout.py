@@ -13,7 +13,6 @@ step, and must keep any state per row. Any other policy is run episode by episod
 
 from __future__ import annotations
 
-import sys
 from typing import Any
 
 import gymnasium as gym
@@ -29,13 +28,9 @@ def is_batched(policy: Any) -> bool:
     flag = getattr(policy, "batched", None)
     if flag is not None:
         return bool(flag)
-    sb3 = sys.modules.get("stable_baselines3")         # never imported here: only recognised if in use
-    if sb3 is not None:
-        from stable_baselines3.common.base_class import BaseAlgorithm
-        from stable_baselines3.common.policies import BasePolicy
-
-        return isinstance(policy, (BaseAlgorithm, BasePolicy))
-    return False
+    # an SB3 model or policy takes batches: recognised by its base classes, without importing SB3
+    return any(cls.__module__.startswith("stable_baselines3.") and cls.__name__ in ("BaseAlgorithm", "BasePolicy")
+               for cls in type(policy).__mro__)
 
 
 def _finish(trace: dict[str, np.ndarray], env, diverged: bool) -> dict[str, np.ndarray]:

@@ -33,6 +33,12 @@ ESTIMATES = ("mean", "iqm")
 FIGURES_RECORD = "figures.json"                           # the figures this folder's report drew, by SHA-256
 
 
+
+def _short(env_id: str) -> str:
+    from uwmanip_gym.registry import short_name
+
+    return short_name(env_id)
+
 def _metrics() -> list[str]:
     from uwmanip_gym.evaluation import METRICS
 
@@ -111,11 +117,6 @@ def _ci(row: dict, m: str, est: str) -> str:
     if v is None or not math.isfinite(v):
         return "–"
     return f"{_fmt(v)} [{_fmt(row[f'{m}_{est}_low'])}, {_fmt(row[f'{m}_{est}_high'])}]"
-
-
-def _short(env_id: str) -> str:
-    parts = env_id.split("-")
-    return parts[1] if len(parts) == 3 else env_id
 
 
 def _file_part(text: str) -> str:
@@ -315,7 +316,7 @@ def _figures(out: Path, spec, outcomes, summary) -> list[str]:
 # ---- all of it ----------------------------------------------------------------------------------------------
 def write_report(out: str | Path, spec, outcomes, figures: bool = True) -> list[dict]:
     """Write every file of the module docstring into ``out``; returns the summary rows."""
-    from agents.written_files import recorded_files, remove_unchanged, sha256_of
+    from uwmanip_gym.written_files import recorded_files, remove_unchanged, sha256_of
     from uwmanip_gym.atomic import atomic_write_csv, atomic_write_json, atomic_write_text
 
     out = Path(out)

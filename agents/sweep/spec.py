@@ -183,12 +183,6 @@ def _profile(where: str, value: Any) -> str:
     return value
 
 
-def _env_short(env_id: str) -> str:
-    """"UWManip-Track-v0" -> "Track"."""
-    parts = env_id.split("-")
-    return parts[1] if len(parts) == 3 else env_id
-
-
 def _safe(text: str) -> str:
     """A folder-name-safe version of a label."""
     return re.sub(r"[^A-Za-z0-9_.+=-]+", "_", text).strip("_")
@@ -567,9 +561,11 @@ class SweepSpec:
 
     def trials(self) -> list[TrialSpec]:
         """Every trial, in a fixed order: env id, policy, disturbance, train seed."""
+        from uwmanip_gym.registry import short_name
+
         out = []
         for env_id in self.env_ids:
-            env = _env_short(env_id)
+            env = short_name(env_id)
             for pol in self.policies:
                 if pol.kind == "pretrained" and env_id not in pol.env_ids:
                     continue

@@ -74,7 +74,7 @@ def _policy_factory(trial: TrialSpec, model: Path | None):
         return lambda env: load_pretrained(env_id, algo, env=env)
     from agents.policy import AgentPolicy
 
-    return lambda env: AgentPolicy.load(model, design=env)
+    return lambda env: AgentPolicy.load(model, env=env)
 
 
 def _train(trial: TrialSpec, work: Path, folder: Path, on_evaluation) -> tuple[Path, list[dict]]:

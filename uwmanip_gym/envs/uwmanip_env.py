@@ -13,6 +13,7 @@ from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 
 from uwmanip_gym import _env_kernel as E
+from uwmanip_gym import registry
 from uwmanip_gym.disturbances import BOUNDS as DISTURBANCE_BOUNDS
 from uwmanip_gym.disturbances import DisturbanceConfig, check_plant_range, resolve_disturbance
 from uwmanip_gym.episode import Episode, episode_spec, new_episode
@@ -20,14 +21,13 @@ from uwmanip_gym.layouts import INFO_SCALARS, INFO_VECTORS, STEP_RECORD, field_s
 from uwmanip_gym.model import ArmModel
 from uwmanip_gym.observation import ObsLayout
 from uwmanip_gym.params import ArmParams
-from uwmanip_gym.tasks import (MAX_JOINT_TARGET, PAPER_POSITIONING, PATH_READINGS, REFERENCE_LIMIT, PathTask,
-                               SetpointTask, paper_path)
+from uwmanip_gym.tasks import MAX_JOINT_TARGET, PATH_READINGS, REFERENCE_LIMIT, PathTask, SetpointTask
 from uwmanip_gym.validation import (check_choice, check_flag, check_int, check_no_options, check_real, check_reals,
                                     check_seed)
 
 __all__ = ["UWManipEnv"]
 
-TASK_NAMES = ("position", "track")
+TASK_NAMES = registry.task_names()      # the named tasks of the paper's arm (uwmanip_gym/registry.py)
 DT_RANGE = (1e-4, 1.0)            # control period [s]
 MAX_SUBSTEPS = 1000               # RK4 steps per control period
 MAX_JOINT_SPEED = 1e3             # largest admissible max_joint_speed [rad/s]
@@ -173,7 +173,7 @@ class UWManipEnv(gym.Env):
             task.vector(self.nominal_model)              # validates it against the arm (reachability)
         elif isinstance(task, str):
             check_choice("task", task, TASK_NAMES)
-            task = PAPER_POSITIONING if task == "position" else paper_path(path, d1=self.params.lengths[0])
+            task = registry.by_name(task).build(self.params, path)
         else:
             raise TypeError(f"task must be one of {list(TASK_NAMES)} or a SetpointTask/PathTask, got {task!r} "
                             f"({type(task).__name__})")
