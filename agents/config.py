@@ -17,7 +17,7 @@ from typing import Any
 import yaml
 
 __all__ = ["CONFIG_TYPES", "HYPERPARAMS_DIR", "PPOConfig", "SACConfig", "TD3Config", "TrainConfig", "check_values",
-           "load_config"]
+           "load_config", "section_for"]
 
 HYPERPARAMS_DIR = Path(__file__).parent / "hyperparams"
 REWARD_WRAPPER = "agents.rewards.TrainingRewardWrapper"
@@ -337,6 +337,21 @@ def _check_policy_kwargs(kwargs: dict[str, Any]) -> None:
         raise ValueError(f"policy_kwargs: log_std_init must be a number, got {kwargs['log_std_init']!r}")
 
 
+def section_for(data: dict, env_id: str, path: str | Path) -> str:
+    """The section of a hyperparameter file (``data``, read from ``path``) that ``env_id`` trains with: its own,
+    or the one its registry entry borrows (``TaskEntry.hyperparams``) when it has none; ValueError otherwise."""
+    if env_id in data:
+        return env_id
+    from uwmanip_gym import registry
+
+    borrowed = registry.task(env_id).hyperparams if env_id in registry.env_ids() else None
+    if borrowed is None or borrowed not in data:
+        raise ValueError(f"{path} has no hyperparameters for {env_id!r}"
+                         + (f" nor for {borrowed!r}, whose it uses" if borrowed else "")
+                         + f"; it has {sorted(map(str, data))}")
+    return borrowed
+
+
 def load_config(algo: str, env_id: str, path: str | Path | None = None) -> TrainConfig:
     """The hyperparameters of ``algo`` for ``env_id`` from ``path`` (default ``hyperparams/<algo>.yml``): its own
     section, or for a task whose registry entry names ``hyperparams``, that env id's section when it has none.
@@ -356,16 +371,7 @@ def load_config(algo: str, env_id: str, path: str | Path | None = None) -> Train
         raise ValueError(f"{path} is not readable YAML: {exc}") from None
     if not isinstance(data, dict):
         raise ValueError(f"{path} must map env ids to hyperparameters, got {type(data).__name__}")
-    section = env_id
-    if env_id not in data:                     # a task may borrow another's section (its registry entry says so)
-        from uwmanip_gym import registry
-
-        borrowed = registry.task(env_id).hyperparams if env_id in registry.env_ids() else None
-        if borrowed is None or borrowed not in data:
-            raise ValueError(f"{path} has no hyperparameters for {env_id!r}"
-                             + (f" nor for {borrowed!r}, whose it uses" if borrowed else "")
-                             + f"; it has {sorted(map(str, data))}")
-        section = borrowed
+    section = section_for(data, env_id, path)
     if not isinstance(data[section], dict):
         raise ValueError(f"{path} [{section}] must be a mapping of hyperparameters, got {data[section]!r}")
     entry = dict(data[section])

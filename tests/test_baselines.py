@@ -15,6 +15,7 @@ from env_spy import EnvSpy
 from gymnasium.wrappers import TimeLimit
 
 import uwmanip_gym
+from baselines.controller import Controller
 from baselines import CONTROLLERS, PID, SMC, TSMCDOB, PIDGains, SMCGains, TSMCDOBGains, sig
 from baselines import tune
 from baselines.pid import PID_GAINS
@@ -25,7 +26,8 @@ from uwmanip_gym.envs import UWManipEnv
 from uwmanip_gym.evaluation import run_episode
 
 POS, TRK = (uwmanip_gym.registry.by_name(name).env_id for name in ("position", "track"))   # the paper's tasks
-CLASSES = (PID, SMC, TSMCDOB)
+PAPER_CLASSES = (PID, SMC, TSMCDOB)           # the paper's three: their behaviour in ideal conditions
+CLASSES = tuple(CONTROLLERS.values())         # every fast controller: the policy interface
 DESIGN_ATTRS = {"nominal_model", "dt", "torque_limits", "obs_layout"}
 
 
@@ -44,7 +46,7 @@ def assert_sane(trace):
 @pytest.fixture(scope="module")
 def ideal_position_traces():
     env = gym.make(POS, disturbance="none")
-    return {cls.name: run_episode(env, cls.from_env(env), seed=0) for cls in CLASSES}
+    return {cls.name: run_episode(env, cls.from_env(env), seed=0) for cls in PAPER_CLASSES}
 
 
 @pytest.mark.parametrize("name, tol", [("PID", 1e-3), ("TSMC+DOB", 1e-3), ("SMC", 1e-2)])
@@ -273,8 +275,9 @@ def test_episode_start_resets_internal_state(cls, encoder_only):
     first = episode(True)
     second = episode(True)
     np.testing.assert_array_equal(first, second)
-    if cls is not SMC or encoder_only:                # stateful: without the reset the carried state shows
-        carried = episode(False)
+    stateful = type(ctrl)._reset_rows is not Controller._reset_rows     # a state of its own (integral, observer)
+    if stateful or encoder_only:                      # (encoder only: every controller estimates the rates)
+        carried = episode(False)                      # without the reset the carried state shows
         assert not np.allclose(carried[0], first[0], atol=1e-6)
 
 
@@ -410,11 +413,14 @@ def test_sig_is_the_signed_power():
 
 
 def test_controllers_registry():
-    from baselines import CTC, CTCDOB, TSMCDOBEq
+    """Every controller is registered under its own name; the paper's and the model-based baselines are there (a
+    new controller is one more entry: docs/contributing.md)."""
+    from baselines import ALL_CONTROLLERS, CTC, CTCDOB, MPC_CONTROLLERS, TSMCDOBEq
 
-    assert CONTROLLERS == {"PID": PID, "SMC": SMC, "TSMC+DOB": TSMCDOB, "TSMC+DOB+eq": TSMCDOBEq, "CTC": CTC,
-                           "CTC+DOB": CTCDOB}                 # CTC's own tests: tests/test_ctc.py
-    assert {cls.name for cls in CLASSES} | {"TSMC+DOB+eq", "CTC", "CTC+DOB"} == set(CONTROLLERS)
+    assert all(issubclass(cls, Controller) and cls.name == name for name, cls in ALL_CONTROLLERS.items())
+    assert {"PID": PID, "SMC": SMC, "TSMC+DOB": TSMCDOB, "TSMC+DOB+eq": TSMCDOBEq, "CTC": CTC,
+            "CTC+DOB": CTCDOB}.items() <= CONTROLLERS.items()  # CTC's own tests: tests/test_ctc.py
+    assert not set(CONTROLLERS) & set(MPC_CONTROLLERS) and ALL_CONTROLLERS == {**CONTROLLERS, **MPC_CONTROLLERS}
     assert TSMCDOBEq.default_gains.equivalent_term and not TSMCDOB.default_gains.equivalent_term
 
 

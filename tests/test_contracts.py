@@ -22,7 +22,7 @@ from uwmanip_gym.tasks import random_path
 from uwmanip_gym.validation import check_flag, check_int, check_real, check_seed
 
 ENV_IDS = uwmanip_gym.ENV_IDS
-DURATION = {"UWManip-Position-v0": 5.0, "UWManip-Track-v0": 7.0}
+DURATION = {t.env_id: t.duration for t in uwmanip_gym.registry.TASKS}     # the paper's tasks: 5 s and 7 s
 
 
 def make_vec(env_id, n, **kwargs):
@@ -144,7 +144,7 @@ def test_episode_lasts_the_task_for_any_dt(env_id, dt):
 @pytest.mark.parametrize("env_id", ENV_IDS)
 def test_default_length_and_spec_are_unchanged(env_id):
     env = gym.make(env_id)
-    n = {"UWManip-Position-v0": 500, "UWManip-Track-v0": 700}[env_id]
+    n = round(DURATION[env_id] / 0.01)
     assert env.spec.max_episode_steps == n
     assert steps_until_done(env)[:3] == (n, False, True)
     # the spec makes the same env again

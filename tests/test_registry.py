@@ -4,6 +4,7 @@ comparison, the claims, the figures, the tuner, training, sweeps, the command li
 from __future__ import annotations
 
 import importlib
+import re
 import sys
 import warnings
 
@@ -17,7 +18,9 @@ from uwmanip_gym.tasks import PathTask, SetpointTask
 
 
 def test_every_entry_is_a_registered_gymnasium_id_that_runs_its_task():
-    assert uwmanip_gym.ENV_IDS == registry.env_ids() == ("UWManip-Position-v0", "UWManip-Track-v0")
+    assert uwmanip_gym.ENV_IDS == registry.env_ids()
+    # the paper's two tasks stay registered, with their lengths (Tables III and IV)
+    assert (registry.task("UWManip-Position-v0").duration, registry.task("UWManip-Track-v0").duration) == (5.0, 7.0)
     for entry in registry.TASKS:
         spec = gym.spec(entry.env_id)
         robot = registry.robot(entry.robot)
@@ -38,7 +41,8 @@ def test_lookups_and_their_errors():
     assert registry.short_name("UWManip-Alpha5-Track-v0") == "Alpha5-Track"
     with pytest.raises(ValueError, match="unknown env id 'UWManip-Nope-v0'; registered: .*UWManip-Track-v0"):
         registry.task("UWManip-Nope-v0")
-    with pytest.raises(ValueError, match="unknown task 'swim'.*known: \\['position', 'track'\\]"):
+    with pytest.raises(ValueError, match=re.escape(f"unknown task 'swim' of robot 'paper-arm'; known: "
+                                                   f"{list(registry.task_names())}")):
         registry.by_name("swim")
     with pytest.raises(ValueError, match="unknown robot 'octopus'"):
         registry.robot("octopus")
@@ -72,7 +76,9 @@ def test_every_consumer_reads_the_registry():
     from uwmanip.compare import TASK_IDS
     from uwmanip_gym.envs.uwmanip_env import TASK_NAMES
 
-    assert TASK_IDS == {t.name: t.env_id for t in registry.TASKS}
+    assert TASK_IDS == {t.name: t.env_id for t in registry.TASKS if t.robot == "paper-arm"}
+    assert {t.figures[0].file for t in registry.TASKS} and len({f.file for t in registry.TASKS for f in t.figures}) \
+        == sum(len(t.figures) for t in registry.TASKS), "two tasks would overwrite each other's figures"
     assert TASK_NAMES == registry.task_names()
     assert tune.TASKS == tuple(t.env_id for t in registry.TASKS if t.tune)
     parser = cli.build_parser()
@@ -141,3 +147,21 @@ def test_a_task_can_borrow_another_tasks_hyperparameters(monkeypatch):
     assert load_config("ppo", fast.env_id) == load_config("ppo", base.env_id)
     with pytest.raises(ValueError, match="has no hyperparameters for 'UWManip-PositionAlone-v0'; it has"):
         load_config("ppo", alone.env_id)
+
+
+def test_a_sweep_agent_borrows_the_same_section(monkeypatch):
+    pytest.importorskip("yaml")
+    import yaml
+
+    from agents.sweep.spec import SpecError, _merged_yaml
+
+    base = registry.by_name("position")
+    fast = registry.TaskEntry(**{**base.__dict__, "env_id": "UWManip-PositionFast-v0", "name": "position-fast",
+                                 "hyperparams": base.env_id})
+    monkeypatch.setattr(registry, "TASKS", registry.TASKS + (fast,))
+    monkeypatch.setattr(registry, "_BY_ID", {t.env_id: t for t in registry.TASKS})
+    borrowed = yaml.safe_load(_merged_yaml("p", "ppo", None, fast.env_id, {"n_timesteps": 64}))
+    own = yaml.safe_load(_merged_yaml("p", "ppo", None, base.env_id, {"n_timesteps": 64}))
+    assert borrowed == {fast.env_id: own[base.env_id]}
+    with pytest.raises(SpecError, match="has no hyperparameters for 'UWManip-Nope-v0'"):
+        _merged_yaml("p", "ppo", None, "UWManip-Nope-v0", {})

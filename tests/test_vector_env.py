@@ -108,7 +108,7 @@ def test_make_vec_returns_native_vector_env(env_id):
     assert isinstance(venv.unwrapped, UWManipVectorEnv)
     assert venv.num_envs == n
     assert venv.unwrapped.max_episode_steps == single.spec.max_episode_steps == venv.spec.max_episode_steps
-    assert venv.unwrapped.max_episode_steps == {"UWManip-Position-v0": 500, "UWManip-Track-v0": 700}[env_id]
+    assert venv.unwrapped.max_episode_steps == round(uwmanip_gym.registry.task(env_id).duration / 0.01)
     assert venv.single_observation_space == single.observation_space
     assert venv.single_action_space == single.action_space
     assert venv.observation_space == batch_space(single.observation_space, n)

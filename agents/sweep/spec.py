@@ -378,7 +378,7 @@ def _merged_yaml(where: str, algo: str, residual: str | None, env_id: str, overr
     """The default hyperparameter file's entry for env_id with the overrides, as rl-zoo3 YAML (one env id)."""
     import yaml
 
-    from agents.config import HYPERPARAMS_DIR
+    from agents.config import HYPERPARAMS_DIR, section_for
 
     base = HYPERPARAMS_DIR / f"{algo}{'_residual' if residual else ''}.yml"
     if not base.is_file():
@@ -386,9 +386,11 @@ def _merged_yaml(where: str, algo: str, residual: str | None, env_id: str, overr
                         f"{' with a residual' if residual else ''}; shipped: "
                         f"{sorted(p.name for p in HYPERPARAMS_DIR.glob('*.yml'))}")
     data = yaml.safe_load(base.read_text()) or {}
-    if env_id not in data:
-        raise SpecError(f"{where}: {base.name} has no hyperparameters for {env_id!r}")
-    entry = {**copy.deepcopy(data[env_id]), **copy.deepcopy(overrides)}
+    try:
+        section = section_for(data, env_id, base.name)    # its own section, or the one its task borrows
+    except ValueError as exc:
+        raise SpecError(f"{where}: {exc}") from None
+    entry = {**copy.deepcopy(data[section]), **copy.deepcopy(overrides)}
     try:
         return yaml.safe_dump({env_id: entry}, sort_keys=False)
     except yaml.YAMLError as exc:                  # a parsed mapping from Python may hold any object
