@@ -86,8 +86,8 @@ def cases() -> list[tuple[str, str, dict, int]]:
     out = []
     for env_id in uwmanip_gym.ENV_IDS:
         for variant, kwargs in VARIANTS.items():
-            if variant == "literal" and "Track" not in env_id:
-                continue                  # the path reading only matters for the tracking task
+            if variant == "literal" and uwmanip_gym.registry.task(env_id).kind != "path":
+                continue                  # the path reading only matters for a path task
             for seed in SEEDS:
                 out.append((f"{env_id}/{variant}/seed={seed}", env_id, kwargs, seed))
     return out
