@@ -24,7 +24,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from agents.stage import Stage, StageWrapper
+from agents.stage import Stage, StageWrapper, check_settings
 from uwmanip_gym.policy import episode_starts
 
 __all__ = ["LowPass", "LowPassActionWrapper", "check_alpha"]
@@ -101,9 +101,7 @@ class LowPass(Stage):
 
     @classmethod
     def check(cls, spec):
-        unknown = sorted(set(spec) - {"stage", "alpha"})
-        if unknown:
-            raise ValueError(f"{WRAPPER}: unknown arguments {unknown}; known: ['alpha']")
+        check_settings(WRAPPER, spec, ("alpha",))
         return {"stage": cls.key, "alpha": check_alpha(spec.get("alpha", 0.3))}
 
     @classmethod

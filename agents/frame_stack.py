@@ -20,7 +20,7 @@ import numpy as np
 
 from gymnasium import spaces
 
-from agents.stage import Stage
+from agents.stage import Stage, check_settings
 from uwmanip_gym.policy import episode_starts
 
 __all__ = ["FrameStack", "check_frames"]
@@ -84,9 +84,7 @@ class FrameStack(Stage):
 
     @classmethod
     def check(cls, spec):
-        unknown = sorted(set(spec) - {"stage", "frames"})
-        if unknown:
-            raise ValueError(f"the frame_stack stage has the setting frames only, got {unknown}")
+        check_settings(cls.key, spec, ("frames",))
         return {"stage": cls.key, "frames": check_frames(spec.get("frames"))}
 
     @classmethod

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from agents.features import check_positive
-from agents.stage import Stage
+from agents.stage import Stage, check_settings
 
 __all__ = ["Normalize", "RunningMeanStd", "check_statistics"]
 
@@ -184,10 +184,7 @@ class Normalize(Stage):
     # ---- serialisation ------------------------------------------------------------------------------------------
     @classmethod
     def check(cls, spec: dict[str, Any]) -> dict[str, Any]:
-        known = {"stage", "clip_obs", "epsilon", *TRAINING_KEYS}
-        unknown = sorted(set(spec) - known)
-        if unknown:
-            raise ValueError(f"normalize: unknown settings {unknown}; known: {sorted(known - {'stage'})}")
+        check_settings(cls.key, spec, ("clip_obs", "epsilon", *TRAINING_KEYS))
         out = {"stage": cls.key, "clip_obs": check_positive("clip_obs", spec.get("clip_obs", 10.0)),
                "epsilon": check_positive("epsilon", spec.get("epsilon", 1e-8))}
         for name, default in TRAINING_KEYS.items():

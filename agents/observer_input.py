@@ -23,7 +23,7 @@ import numpy as np
 from gymnasium import spaces
 
 from agents.features import OBSERVER_WRAPPER, FeatureMap, Features, check_positive
-from agents.stage import Stage, StageWrapper
+from agents.stage import Stage, StageWrapper, check_settings
 from uwmanip_gym.policy import episode_starts
 
 __all__ = ["OBSERVER_EXTRA", "ObserverInput", "TaskScaledObserverWrapper", "observer_space"]
@@ -135,11 +135,8 @@ class ObserverInput(Stage):
 
     @classmethod
     def check(cls, spec):
-        settings = {k: v for k, v in spec.items() if k != "stage"}
-        unknown = sorted(set(settings) - set(DEFAULTS))
-        if unknown:
-            raise ValueError(f"the observer has the settings {list(DEFAULTS)}, got {unknown}")
-        return {"stage": cls.key, **{k: check_positive(f"observer {k}", settings.get(k, default))
+        check_settings(cls.key, spec, tuple(DEFAULTS))
+        return {"stage": cls.key, **{k: check_positive(f"observer {k}", spec.get(k, default))
                                      for k, default in DEFAULTS.items()}}
 
     @classmethod

@@ -16,7 +16,7 @@ import gymnasium as gym
 import numpy as np
 
 from agents.features import check_positive
-from agents.stage import Stage, StageWrapper
+from agents.stage import Stage, StageWrapper, check_settings
 from baselines import CONTROLLERS
 from baselines.controller import Controller
 
@@ -81,9 +81,7 @@ class Residual(Stage):
 
     @classmethod
     def check(cls, spec: dict[str, Any]) -> dict[str, Any]:
-        unknown = sorted(set(spec) - {"stage", "controller", "scale"})
-        if unknown:
-            raise ValueError(f"{WRAPPER}: unknown arguments {unknown}; known: ['controller', 'scale']")
+        check_settings(WRAPPER, spec, ("controller", "scale"))
         name = spec.get("controller", "TSMC+DOB")
         if not isinstance(name, str) or name not in CONTROLLERS:
             raise ValueError(f"residual controller must be one of {list(CONTROLLERS)}, got {name!r}")

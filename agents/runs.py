@@ -26,7 +26,7 @@ import numpy as np
 from uwmanip_gym.atomic import atomic_write_json
 
 __all__ = ["CHECKPOINT", "REPLAY_BUFFER_FILE", "RUN_FILE", "VECNORMALIZE_FILE", "CheckpointError", "best_evaluation",
-           "check_checkpoint", "load_replay_buffer", "load_vec_normalize", "make_run_dir", "read_vec_normalize",
+           "check_checkpoint", "load_replay_buffer", "make_run_dir", "read_vec_normalize",
            "save_checkpoint", "save_policy_dir", "swap_dir", "write_meta"]
 
 RUN_FILE = "run.json"
@@ -168,23 +168,6 @@ def read_vec_normalize(path: Path) -> dict[str, Any]:
             raise CheckpointError(f"{path}: {prefix}_var must be >= 0 and {prefix}_count > 0")
         out[prefix] = (mean, var, count)
     return out
-
-
-def load_vec_normalize(path: Path, venv):
-    """A VecNormalize around venv with the settings and statistics of vecnormalize.npz (training mode)."""
-    from stable_baselines3.common.vec_env import VecNormalize
-
-    s = read_vec_normalize(path)
-    norm = VecNormalize(venv, training=True, norm_obs=s["norm_obs"], norm_reward=s["norm_reward"],
-                        clip_obs=s["clip_obs"], clip_reward=s["clip_reward"], gamma=s["gamma"], epsilon=s["epsilon"])
-    targets = [("ret", norm.ret_rms)] + ([("obs", norm.obs_rms)] if s["norm_obs"] else [])
-    for prefix, rms in targets:
-        mean, var, count = s[prefix]
-        if mean.shape != rms.mean.shape:
-            raise CheckpointError(f"{path}: the statistics are of observations of shape {mean.shape}, but the "
-                                  f"run's env gives {rms.mean.shape}: they are another run's")
-        rms.mean, rms.var, rms.count = mean.copy(), var.copy(), count
-    return norm
 
 
 def save_replay_buffer(buffer, path: Path) -> None:

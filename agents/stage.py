@@ -27,7 +27,15 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-__all__ = ["Ended", "Pipeline", "Stage", "StageWrapper", "unbounded"]
+__all__ = ["Ended", "Pipeline", "Stage", "StageWrapper", "check_settings", "unbounded"]
+
+
+def check_settings(where: str, spec: dict[str, Any], known: tuple[str, ...]) -> None:
+    """ValueError if a stage's entry (or its wrapper's arguments) has settings besides "stage" and ``known``;
+    ``where`` names it in the message (the stage, or the wrapper a hyperparameter file names)."""
+    unknown = sorted(set(spec) - {"stage", *known}, key=str)
+    if unknown:
+        raise ValueError(f"{where}: unknown settings {unknown}; known: {sorted(known)}")
 
 
 def unbounded(n: int) -> spaces.Box:
@@ -110,9 +118,7 @@ class Stage:
     @classmethod
     def check(cls, spec: dict[str, Any]) -> dict[str, Any]:
         """A policy.json entry of this stage, each value checked (ValueError naming it), defaults filled in."""
-        unknown = sorted(set(spec) - {"stage"})
-        if unknown:
-            raise ValueError(f"the {cls.key} stage has no settings, got {unknown}")
+        check_settings(cls.key, spec, ())
         return {"stage": cls.key}
 
     @classmethod

@@ -319,7 +319,7 @@ def _with(index: int, **changes) -> list[dict]:
     ({"pipeline": _with(1, e_fine=0.02)}, "the error features have no scales"),
     ({"pipeline": _RESIDUAL_STAGES + [{"stage": "frame_stack", "frames": 0}]}, "frame_stack must be an integer"),
     ({"pipeline": _RESIDUAL_STAGES[:2] + [{"stage": "low_pass", "alpha": 0.3}]}, "filters a plain agent's action"),
-    ({"pipeline": [_RESIDUAL_STAGES[1], {"stage": "observer", "gain": 1}]}, r"the observer has the settings"),
+    ({"pipeline": [_RESIDUAL_STAGES[1], {"stage": "observer", "gain": 1}]}, r"observer: unknown settings \['gain'\]"),
     ({"pipeline": _RESIDUAL_STAGES + [{"stage": "vision"}]}, "each stage must be"),
     ({"pipeline": _RESIDUAL_STAGES[::-1]}, "must come once each, in the order"),
     ({"pipeline": {"stage": "features"}}, "pipeline must be a list"),
