@@ -19,7 +19,8 @@ __all__ = ["KERNEL_SOURCES", "install", "kernel_sources_stamp"]
 
 _PACKAGE_DIR = Path(__file__).resolve().parent
 # The modules that define compiled kernels, and the modules whose globals those kernels read.
-KERNEL_SOURCES = ("_kernels.py", "_chain.py", "_env_kernel.py", "layouts.py", "model.py", "streams.py", "portable.py")
+KERNEL_SOURCES = ("_kernels.py", "_chain.py", "_arm_reference.py", "_env_kernel.py", "_arm_env.py", "layouts.py",
+                  "model.py", "streams.py", "portable.py")
 _stamp: str | None = None
 
 

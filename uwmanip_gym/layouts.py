@@ -19,9 +19,10 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["CHAIN", "CHAIN_WORKSPACE", "COEFFICIENTS", "EPISODE", "EXO", "FLOW", "INFO_SCALARS", "INFO_VECTORS", "KEYS", "N_STRIPS", "N_WAVES",
-           "OBS_ENCODER", "OBS_FULL", "SETTINGS", "STATE", "STEP_RECORD", "TASK", "field_slice", "new_buffer",
-           "words"]
+__all__ = ["ARM_EPISODE", "ARM_EXO", "ARM_FLOW", "ARM_JOINT_FIELDS", "ARM_SETTINGS", "ARM_STATE", "ARM_STEP_RECORD",
+           "ARM_TASK", "CHAIN", "CHAIN_WORKSPACE", "COEFFICIENTS", "EPISODE", "EXO", "FLOW", "INFO_SCALARS",
+           "INFO_VECTORS", "KEYS", "N_STRIPS", "N_WAVES", "OBS_ENCODER", "OBS_FULL", "SETTINGS", "STATE", "STEP_RECORD",
+           "TASK", "field_slice", "new_buffer", "observation_record", "words"]
 
 f8, i8, u8, f4 = np.float64, np.int64, np.uint64, np.float32
 
@@ -184,6 +185,89 @@ EPISODE = _record([
     ("keys", KEYS),
 ])
 
+# ---- any arm (uwmanip_gym.envs.ArmEnv): the same episode, per joint and per hull cylinder -------------------------
+ARM_TASK = _record([                        # a task of an arm (uwmanip_gym.arms.tasks writes it; _arm_reference reads)
+    ("kind", i8),                           # TASK_SETPOINT or TASK_PATH
+    ("qf", f8, _J),                         # set-point q_f [rad]
+    ("center", f8, 3),                      # path p(t) = center + axis_sin sin(w t + phase) + axis_cos cos(...) [m]
+    ("axis_sin", f8, 3),
+    ("axis_cos", f8, 3),
+    ("omega", f8),                          # w [rad/s]
+    ("phase", f8),                          # [rad]
+    ("moving", i8, 3),                      # the three joints that move the tip along the path (indices)
+    ("q_start", f8, _J),                    # the reference at t = 0 (the others hold their value) [rad]
+])
+ARM_EXO = _record([                         # EXO with the lift per hull cylinder
+    ("event_step", i8),
+    ("mu", f8, 3),
+    ("phi", f8),
+    ("sig_innov", f8, 3),
+    ("sig_stat", f8, 3),
+    ("tau_noise", f8, _J),                  # torque noise std per joint [N m]
+    ("q_noise", f8),
+    ("qd_noise", f8),
+    ("payload0", f8),
+    ("payload1", f8),
+    ("lifting", np.bool_),
+    ("lift", f8, _C),                       # rho C_L r_k of each hull cylinder [kg/m^2]
+    ("strouhal", f8, _C),                   # 2 pi St / D_k [rad/m]
+    ("waves", np.bool_),
+    ("wave_u", f8, N_WAVES),
+    ("wave_a", f8, N_WAVES),
+    ("wave_rot", f8, (N_WAVES, 2)),
+    ("wave_dir", f8, 2),
+])
+ARM_SETTINGS = _record([
+    ("n", i8),                              # joints
+    ("dt", f8),
+    ("substeps", i8),
+    ("torque_limits", f8, _J),              # [N m]
+    ("reward_weights", f8, 3),
+    ("full_obs", np.bool_),
+    ("qd_max", f8),
+])
+ARM_FLOW = _record([
+    ("v", f8, 3),
+    ("accelerating", np.bool_),
+    ("a", f8, 3),
+    ("lifting", np.bool_),
+    ("lift", f8, (_C, N_STRIPS)),           # rho C_L r_k sin(phase) of each strip of each hull cylinder [kg/m^2]
+])
+ARM_STATE = _record([
+    ("x", f8, 2 * _J),                      # (q, qd): q in x[:n], qd in x[n:2n] [rad, rad/s]
+    ("v", f8, 3),
+    ("k", i8),
+    ("tau", f8, _J),
+    ("flow", ARM_FLOW),
+    ("flow_last", ARM_FLOW),
+    ("lift_phase", f8, (_C, N_STRIPS)),
+    ("wave_phase", f8, (N_WAVES, 2)),
+    ("q_ref", f8, _J),                      # the reference at step k (where the next step's path solve starts)
+])
+ARM_EPISODE = _record([
+    ("plant0", CHAIN),
+    ("plant1", CHAIN),
+    ("nominal", CHAIN),
+    ("task", ARM_TASK),
+    ("exo", ARM_EXO),
+    ("settings", ARM_SETTINGS),
+    ("state", ARM_STATE),
+    ("keys", KEYS),
+])
+ARM_STEP_RECORD = _record([                 # STEP_RECORD per joint (the first n entries of each joint field count)
+    ("q", f8, _J), ("qd", f8, _J),
+    ("q_ref", f8, _J), ("qd_ref", f8, _J), ("qdd_ref", f8, _J),
+    ("ee_pos", f8, 3), ("ee_ref", f8, 3),
+    ("current", f8, 3),
+    ("tau_dis", f8, _J),
+    ("tau", f8, _J),
+    ("reward_tracking", f8), ("reward_velocity", f8), ("reward_effort", f8),
+    ("reward", f8),
+    ("t", f8),
+    ("payload_mass", f8),
+])
+ARM_JOINT_FIELDS = ("q", "qd", "q_ref", "qd_ref", "qdd_ref", "tau_dis", "tau")   # ARM_STEP_RECORD's per-joint fields
+
 # ---- the step record: the ground truth behind info (every field but "reward" is an info key) -----------------------
 STEP_RECORD = _record([
     ("q", f8, 3), ("qd", f8, 3),            # true state [rad, rad/s]
@@ -201,9 +285,15 @@ INFO_VECTORS = tuple(n for n in STEP_RECORD.names if STEP_RECORD.fields[n][0].sh
 INFO_SCALARS = tuple(n for n in STEP_RECORD.names if STEP_RECORD.fields[n][0].shape == () and n != "reward")
 
 # ---- the observation (float32; ObsLayout reads it) -------------------------------------------------------------------
-_OBS_REFERENCE = [("q_ref", f4, 3), ("qd_ref", f4, 3), ("qdd_ref", f4, 3)]
-OBS_FULL = _record([("q", f4, 3), ("qd", f4, 3)] + _OBS_REFERENCE)       # measured q and qd, then the reference
-OBS_ENCODER = _record([("q", f4, 3)] + _OBS_REFERENCE)                   # encoders only: measured q
+def observation_record(n_joints: int, encoder_only: bool) -> np.dtype:
+    """The observation of an arm of n_joints: measured q (and qd unless encoder_only), then the reference."""
+    n = n_joints
+    measured = [("q", f4, n)] if encoder_only else [("q", f4, n), ("qd", f4, n)]
+    return _record(measured + [("q_ref", f4, n), ("qd_ref", f4, n), ("qdd_ref", f4, n)])
+
+
+OBS_FULL = observation_record(3, False)         # the paper's arm: measured q and qd, then the reference
+OBS_ENCODER = observation_record(3, True)       # encoders only: measured q
 
 
 def words(dtype: np.dtype) -> int:

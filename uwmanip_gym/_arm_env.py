@@ -1,0 +1,1 @@
+"""Compiled environment step of any arm (uwmanip_gym.envs.ArmEnv)."""
