@@ -6,6 +6,7 @@ from typing import Any, Iterable
 
 import gymnasium as gym
 import numpy as np
+from gymnasium.envs.registration import load_env_creator
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 from uwmanip_gym.envs import UWManipVectorEnv
@@ -86,8 +87,9 @@ def make_sb3_vec_env(env_id: str, num_envs: int, seed: int | None = None, info_k
     """An SB3 VecEnv of ``num_envs`` arms of a registered uwmanip id (its max_episode_steps applies)."""
     spec = gym.spec(env_id)
     kwargs = {**spec.kwargs, **env_kwargs}
-    venv = UWManipVectorEnv(num_envs, max_episode_steps=kwargs.pop("max_episode_steps", spec.max_episode_steps),
-                            autoreset_mode="same_step", **kwargs)
+    vector_env = load_env_creator(spec.vector_entry_point)      # the id's native vector env (UWManipVectorEnv, ...)
+    venv = vector_env(num_envs, max_episode_steps=kwargs.pop("max_episode_steps", spec.max_episode_steps),
+                      autoreset_mode="same_step", **kwargs)
     env = UWManipSB3VecEnv(venv, info_keys)
     if seed is not None:
         env.seed(seed)

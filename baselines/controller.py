@@ -10,6 +10,7 @@ import numpy as np
 
 from uwmanip_gym import ArmModel, ObsLayout
 from uwmanip_gym import portable as pm
+from uwmanip_gym.arms import MAX_JOINTS, SerialArmModel
 from uwmanip_gym.policy import episode_starts, require_finite  # noqa: F401  (re-exported: their old home)
 
 __all__ = ["Controller", "episode_starts", "require_finite", "sig", "validate_gains"]
@@ -21,10 +22,14 @@ def sig(x: np.ndarray, beta: float) -> np.ndarray:
     return np.sign(x) * pm.power_array(np.abs(x), beta)
 
 
-def _per_joint(name: str, value) -> np.ndarray:
-    arr = np.broadcast_to(np.asarray(value, dtype=float), (3,)).copy()
-    if not np.all(np.isfinite(arr)) or np.any(arr < 0):
+def _per_joint(name: str, value, n: int | None = None) -> np.ndarray:
+    """A gain as an array: a scalar, or one value per joint (n of them when n is given)."""
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim > 1 or (arr.ndim == 1 and not 1 <= arr.size <= MAX_JOINTS) or not np.all(np.isfinite(arr)) \
+            or np.any(arr < 0):
         raise ValueError(f"gain {name} must be finite and >= 0 (a scalar or one per joint), got {value!r}")
+    if n is not None and arr.ndim == 1 and arr.size != n:
+        raise ValueError(f"gain {name} has {arr.size} values, but the arm has {n} joints: {value!r}")
     return arr
 
 
@@ -36,32 +41,51 @@ class Controller:
     batch and clears a row when ``episode_start`` says that row's episode begins (or on :meth:`reset`).
 
     Args:
-        model: the nominal arm model (``env.unwrapped.nominal_model``).
+        model: the nominal arm model (``env.unwrapped.nominal_model``): the paper arm's ArmModel or any arm's
+            :class:`~uwmanip_gym.arms.SerialArmModel`.
         dt: control period [s].
         torque_limits: torque of a full action per joint [N m].
         obs_layout: layout of the observation.
-        gains: the controller's gains dataclass (default: the frozen tuned gains).
+        gains: the controller's gains dataclass (default: the frozen tuned gains of the arm: ``default_gains``
+            for the paper's, ``gains_by_arm[spec.name]`` for another; ValueError for an arm without them).
     """
 
     batched: ClassVar[bool] = True        # predict takes (N, obs) batches with per-row state (for evaluation)
     gains_type: ClassVar[type]
     default_gains: ClassVar[Any]
+    gains_by_arm: ClassVar[dict[str, Any]] = {}      # the tuned gains of other arms, by ArmSpec.name
     name: ClassVar[str]
 
     def __init__(self, model: ArmModel, dt: float, torque_limits, obs_layout: ObsLayout, gains=None):
-        if not isinstance(model, ArmModel):
-            raise TypeError(f"model must be an ArmModel, got {type(model).__name__}")
+        if not isinstance(model, (ArmModel, SerialArmModel)):
+            raise TypeError(f"model must be an ArmModel or a SerialArmModel, got {type(model).__name__}")
         if not dt > 0:
             raise ValueError(f"dt must be > 0, got {dt}")
         self.model = model
+        self.n_joints = n = getattr(model, "n_joints", 3)
         self.dt = float(dt)
-        self.torque_limits = np.asarray(torque_limits, dtype=float).reshape(3)
+        self.torque_limits = np.asarray(torque_limits, dtype=float).reshape(n)
         self.layout = obs_layout
-        self.gains = self.default_gains if gains is None else gains
+        self.gains = self.gains_for(model) if gains is None else gains
         if not isinstance(self.gains, self.gains_type):
             raise TypeError(f"gains must be a {self.gains_type.__name__}, got {type(self.gains).__name__}")
+        for f in dataclasses.fields(self.gains):
+            v = getattr(self.gains, f.name)
+            if not isinstance(v, (bool, str)):
+                _per_joint(f.name, v, n)
         self._n = 0                       # batch size of the current state
         self._q_prev: np.ndarray | None = None
+
+    @classmethod
+    def gains_for(cls, model):
+        """The frozen tuned gains of the model's arm."""
+        if isinstance(model, ArmModel):
+            return cls.default_gains
+        name = model.spec.name
+        if name not in cls.gains_by_arm:
+            raise ValueError(f"{cls.name} has no tuned gains for the arm {name!r} (tuned: paper_arm, "
+                             f"{', '.join(sorted(cls.gains_by_arm))}); pass gains")
+        return cls.gains_by_arm[name]
 
     @classmethod
     def from_env(cls, env, gains=None) -> "Controller":
@@ -126,7 +150,7 @@ class Controller:
         return qd
 
     def torque(self, parts: dict[str, np.ndarray]) -> np.ndarray:
-        """Joint torques [N m], shape (N, 3), from the unpacked (N, 3) observation fields."""
+        """Joint torques [N m], shape (N, n), from the unpacked (N, n) observation fields."""
         raise NotImplementedError
 
     def _applied(self, tau: np.ndarray) -> None:

@@ -52,7 +52,7 @@ class CTC(Controller):
     name = "CTC"
 
     def acceleration(self, parts) -> np.ndarray:
-        """The commanded acceleration qdd_d + Kd edot + Kp e, shape (N, 3) [rad/s^2]."""
+        """The commanded acceleration qdd_d + Kd edot + Kp e, shape (N, n) [rad/s^2]."""
         g = self.gains
         e = parts["q_ref"] - parts["q"]
         edot = parts["qd_ref"] - parts["qd"]
@@ -60,7 +60,7 @@ class CTC(Controller):
 
     def torque(self, parts):
         q, qd = parts["q"], parts["qd"]
-        M = self.model.mass_matrix(q).reshape(-1, 3, 3)
+        M = self.model.mass_matrix(q).reshape(-1, self.n_joints, self.n_joints)
         return np.einsum("nij,nj->ni", M, self.acceleration(parts)) + self.model.bias_torque(q, qd)
 
 
@@ -72,7 +72,7 @@ class CTCDOB(ObserverRows, CTC):
 
     def torque(self, parts):
         q, qd = parts["q"], parts["qd"]
-        M = self.model.mass_matrix(q).reshape(-1, 3, 3)
+        M = self.model.mass_matrix(q).reshape(-1, self.n_joints, self.n_joints)
         n = self.model.bias_torque(q, qd)
         d_hat = self._dob.update(M, n, qd)
         return np.einsum("nij,nj->ni", M, self.acceleration(parts)) + n - d_hat

@@ -97,7 +97,8 @@ class SymbolicArm:
 
     def __init__(self, model: ArmModel, smoothing: float = 0.0):
         if not isinstance(model, ArmModel):
-            raise TypeError(f"model must be an ArmModel, got {type(model).__name__}")
+            raise TypeError(f"model must be an ArmModel (the paper arm's closed form; NMPC on the CasADi model of any "
+                            f"ArmSpec is not built yet), got {type(model).__name__}")
         if not (math.isfinite(smoothing) and smoothing >= 0):
             raise ValueError(f"smoothing must be finite and >= 0, got {smoothing!r}")
         self.ca = import_casadi()

@@ -37,7 +37,7 @@ class PID(Controller):
 
     def _reset_rows(self, rows: np.ndarray) -> None:
         if getattr(self, "_integral", None) is None or self._integral.shape[0] != self._n:
-            self._integral = np.zeros((self._n, 3))
+            self._integral = np.zeros((self._n, self.n_joints))
         self._integral[rows] = 0.0
 
     def torque(self, parts):

@@ -68,40 +68,43 @@ class DisturbanceObserver:
     Args:
         alpha: observer parameter of xi(qd) = alpha qd [kg m^2/s] (>= 0; 0 switches the observer off: d_hat = 0).
         dt: control period [s].
+        joints: the arm's joint count.
     """
 
-    def __init__(self, alpha: float, dt: float):
+    def __init__(self, alpha: float, dt: float, joints: int = 3):
         if not (np.isfinite(alpha) and alpha >= 0):
             raise ValueError(f"observer alpha must be finite and >= 0, got {alpha!r}")
         if not (np.isfinite(dt) and dt > 0):
             raise ValueError(f"observer dt must be finite and > 0, got {dt!r}")
         self.alpha = float(alpha)
         self.dt = float(dt)
+        self.joints = int(joints)
         self._n = -1
 
     def reset_rows(self, n: int, rows: np.ndarray) -> None:
         """Size the state for a batch of n rows (clearing all on a new size) and restart the given rows."""
         if n != self._n:
             self._n = n
-            self._z = np.zeros((n, 3))
-            self._tau_prev = np.zeros((n, 3))
+            j = self.joints
+            self._z = np.zeros((n, j))
+            self._tau_prev = np.zeros((n, j))
             self._fresh = np.ones(n, dtype=bool)
-            self._d_hat = np.zeros((n, 3))
+            self._d_hat = np.zeros((n, j))
         self._fresh[rows] = True
         self._d_hat[rows] = 0.0
 
     @property
     def estimate(self) -> np.ndarray:
-        """The current estimate d_hat [N m], shape (N, 3) (a copy)."""
+        """The current estimate d_hat [N m], shape (N, n) (a copy)."""
         return self._d_hat.copy()
 
     def update(self, M: np.ndarray, n: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        """Advance the observer to the current measurement and return d_hat, shape (N, 3).
+        """Advance the observer to the current measurement and return d_hat, shape (N, n).
 
         Args:
-            M: nominal mass matrices M(q), shape (N, 3, 3).
-            n: nominal C(q, qd) qd + D(q, qd) + G(q) (zeros for TSMC's literal (15)), shape (N, 3).
-            qd: joint rates, shape (N, 3).
+            M: nominal mass matrices M(q), shape (N, n, n).
+            n: nominal C(q, qd) qd + D(q, qd) + G(q) (zeros for TSMC's literal (15)), shape (N, n).
+            qd: joint rates, shape (N, n).
         """
         alpha = self.alpha
         # a fresh episode starts with d_hat = 0; otherwise one backward-Euler step of zdot = -L z + L u with
@@ -110,15 +113,15 @@ class DisturbanceObserver:
         z_start = -alpha * qd
         u = n - self._tau_prev - alpha * qd
         rhs = np.einsum("nij,nj->ni", M, self._z) + alpha * self.dt * u
-        # a fixed-order 3x3 elimination: LAPACK's solve rounds by the CPU's OpenBLAS kernel
-        z_next = pm.solve3(np.ascontiguousarray(M + alpha * self.dt * np.eye(3)), rhs, np.empty_like(rhs))
+        # a fixed-order elimination: LAPACK's solve rounds by the CPU's OpenBLAS kernel
+        z_next = pm.solve(np.ascontiguousarray(M + alpha * self.dt * np.eye(self.joints)), rhs, np.empty_like(rhs))
         self._z = np.where(fresh[:, None], z_start, z_next)
         self._fresh[:] = False
         self._d_hat = self._z + alpha * qd
         return self._d_hat
 
     def applied(self, tau: np.ndarray) -> None:
-        """Told the torque actually applied in this period (after saturation), shape (N, 3)."""
+        """Told the torque actually applied in this period (after saturation), shape (N, n)."""
         self._tau_prev = tau
 
 
@@ -128,12 +131,12 @@ class ObserverRows:
 
     def _reset_rows(self, rows: np.ndarray) -> None:
         if getattr(self, "_dob", None) is None:
-            self._dob = DisturbanceObserver(self.gains.alpha, self.dt)
+            self._dob = DisturbanceObserver(self.gains.alpha, self.dt, self.n_joints)
         self._dob.reset_rows(self._n, rows)
 
     @property
     def disturbance_estimate(self) -> np.ndarray:
-        """The observer's current estimate d_hat of the lumped disturbance [N m], shape (N, 3)."""
+        """The observer's current estimate d_hat of the lumped disturbance [N m], shape (N, n)."""
         return self._dob.estimate
 
 
@@ -154,7 +157,7 @@ class TSMCDOB(ObserverRows, Controller):
     def torque(self, parts):
         g = self.gains
         q, qd = parts["q"], parts["qd"]
-        M = self.model.mass_matrix(q).reshape(-1, 3, 3)
+        M = self.model.mass_matrix(q).reshape(-1, self.n_joints, self.n_joints)
         n = self._nominal_terms(q, qd)
         d_hat = self._dob.update(M, n, qd)
         e = parts["q_ref"] - q

@@ -44,7 +44,16 @@ from uwmanip_gym import PAPER_POSITIONING, registry
 from uwmanip_gym.evaluation import run_episode
 
 FLUCTUATION_WEIGHT = 0.1
-TASKS = tuple(t.env_id for t in registry.TASKS if t.tune)      # the paper's two tasks (uwmanip_gym/registry.py)
+TASKS = tuple(t.env_id for t in registry.TASKS if t.tune and t.robot == "paper-arm")   # the paper's two tasks
+
+
+def tasks_of(robot: str) -> tuple[str, ...]:
+    """The env ids a robot's gains are tuned on (its ``tune`` entries of uwmanip_gym/registry.py)."""
+    ids = tuple(t.env_id for t in registry.TASKS if t.tune and t.robot == robot)
+    if not ids:
+        raise ValueError(f"robot {robot!r} has no tasks to tune on; robots with some: "
+                         f"{sorted({t.robot for t in registry.TASKS if t.tune})}")
+    return ids
 
 # the grids of shape parameters (see the module docstring)
 PID_GRID = {"omega": np.geomspace(1.0, 40.0, 25)}
@@ -56,9 +65,14 @@ CTC_GRID = {"omega": np.geomspace(1.0, 100.0, 31)}      # up to where dt = 10 ms
 NMPC_GRID = {"qd_weight": np.geomspace(1e-4, 1e-1, 7), "torque_weight": np.geomspace(1e-4, 1e-1, 4)}
 
 
-def design_inertia(env: gym.Env) -> np.ndarray:
-    """Diagonal of the nominal mass matrix halfway along the positioning move [kg m^2]."""
-    q_mid = 0.5 * (np.array(PAPER_POSITIONING.q0) + np.array(PAPER_POSITIONING.qf))
+def design_inertia(env: gym.Env, robot: str = "paper-arm") -> np.ndarray:
+    """Diagonal of the nominal mass matrix halfway along the robot's positioning move [kg m^2]."""
+    if robot == "paper-arm":
+        move = PAPER_POSITIONING
+    else:
+        entry = next(t for t in registry.TASKS if t.robot == robot and t.kind == "setpoint")
+        move = entry.build(env.unwrapped.params, "shoulder")
+    q_mid = 0.5 * (np.array(move.q0) + np.array(move.qf))
     return np.diag(env.unwrapped.nominal_model.mass_matrix(q_mid)).copy()
 
 
@@ -69,16 +83,17 @@ def pid_gains(m: np.ndarray, omega: float) -> PIDGains:
 
 def smc_gains(m: np.ndarray, limits: np.ndarray, lam: float, k: float, sigma: float) -> SMCGains:
     """Ks = m k, Ksat = sigma * torque limit, boundary layer SMC_PHI."""
-    return SMCGains(lam=_round([lam] * 3), ks=_round(m * k), ksat=_round(sigma * limits), phi=(SMC_PHI,) * 3)
+    n = len(m)
+    return SMCGains(lam=_round([lam] * n), ks=_round(m * k), ksat=_round(sigma * limits), phi=(SMC_PHI,) * n)
 
 
-def tsmc_gains(gamma: float, equivalent_term: bool = False) -> TSMCDOBGains:
-    return TSMCDOBGains(gamma=_round([gamma] * 3), equivalent_term=equivalent_term)
+def tsmc_gains(gamma: float, equivalent_term: bool = False, n: int = 3) -> TSMCDOBGains:
+    return TSMCDOBGains(gamma=_round([gamma] * n), equivalent_term=equivalent_term)
 
 
-def ctc_gains(omega: float) -> CTCGains:
+def ctc_gains(omega: float, n: int = 3) -> CTCGains:
     """A double pole at -omega of the linearised loop edd + Kd edot + Kp e = 0: Kp = omega^2, Kd = 2 omega."""
-    return CTCGains(kp=_round([omega ** 2] * 3), kd=_round([2.0 * omega] * 3))
+    return CTCGains(kp=_round([omega ** 2] * n), kd=_round([2.0 * omega] * n))
 
 
 def nmpc_gains(qd_weight: float, torque_weight: float) -> NMPCGains:
@@ -108,10 +123,11 @@ def cost(controller_cls, gains, envs: dict[str, gym.Env]) -> float:
 def candidates(name: str, m: np.ndarray, limits: np.ndarray) -> Iterable[tuple[dict, object]]:
     grid = {"pid": PID_GRID, "smc": SMC_GRID, "tsmc_dob": TSMC_GRID, "tsmc_dob_eq": TSMC_GRID, "ctc": CTC_GRID,
             "ctc_dob": CTC_GRID, "nmpc": NMPC_GRID, "nmpc_dob": NMPC_GRID}[name]
+    n = len(m)
     build: Callable = {"pid": lambda **p: pid_gains(m, **p), "smc": lambda **p: smc_gains(m, limits, **p),
-                       "tsmc_dob": lambda **p: tsmc_gains(**p),
-                       "tsmc_dob_eq": lambda **p: tsmc_gains(**p, equivalent_term=True),
-                       "ctc": lambda **p: ctc_gains(**p), "ctc_dob": lambda **p: ctc_gains(**p),
+                       "tsmc_dob": lambda **p: tsmc_gains(**p, n=n),
+                       "tsmc_dob_eq": lambda **p: tsmc_gains(**p, equivalent_term=True, n=n),
+                       "ctc": lambda **p: ctc_gains(**p, n=n), "ctc_dob": lambda **p: ctc_gains(**p, n=n),
                        "nmpc": lambda **p: nmpc_gains(**p), "nmpc_dob": lambda **p: nmpc_gains(**p)}[name]
     keys = list(grid)
     for values in itertools.product(*(grid[k] for k in keys)):
@@ -124,17 +140,17 @@ CONTROLLER_CLASSES = {"pid": PID, "smc": SMC, "tsmc_dob": TSMCDOB, "tsmc_dob_eq"
 SLOW = ("nmpc", "nmpc_dob")       # tuned only when named (minutes each, and CasADi)
 
 
-def ideal_envs() -> dict[str, gym.Env]:
-    return {env_id: gym.make(env_id, disturbance="none") for env_id in TASKS}
+def ideal_envs(robot: str = "paper-arm") -> dict[str, gym.Env]:
+    return {env_id: gym.make(env_id, disturbance="none") for env_id in tasks_of(robot)}
 
 
-def tune(name: str, progress: bool = True) -> dict:
-    """Search the grid of one controller; returns the best point, its gains and cost."""
+def tune(name: str, progress: bool = True, robot: str = "paper-arm") -> dict:
+    """Search the grid of one controller on a robot's tasks; returns the best point, its gains and cost."""
     from tqdm import tqdm
 
-    envs = ideal_envs()
+    envs = ideal_envs(robot)
     any_env = next(iter(envs.values()))
-    m = design_inertia(any_env)
+    m = design_inertia(any_env, robot)
     limits = np.asarray(any_env.unwrapped.torque_limits)
     cls = CONTROLLER_CLASSES[name]
     best = {"cost": math.inf}
@@ -142,7 +158,7 @@ def tune(name: str, progress: bool = True) -> dict:
     for point, gains in tqdm(pts, desc=f"tuning {name}", disable=not progress):
         c = cost(cls, gains, envs)
         if c < best["cost"]:
-            best = {"controller": name, "point": point, "gains": asdict(gains), "cost": c}
+            best = {"controller": name, "robot": robot, "point": point, "gains": asdict(gains), "cost": c}
     best["grid_size"] = len(pts)
     return best
 
@@ -152,6 +168,8 @@ def main(argv: list[str] | None = None) -> None:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("controllers", nargs="*", metavar="CONTROLLER",
                         help=f"controllers to tune, of {list(CONTROLLER_CLASSES)} (default: all but {list(SLOW)})")
+    parser.add_argument("--robot", default="paper-arm", choices=sorted({t.robot for t in registry.TASKS if t.tune}),
+                        help="the robot whose tasks the gains are tuned on (default: the paper's arm)")
     parser.add_argument("--out", default=None, help="write the results as JSON to this file")
     args = parser.parse_args(argv)
     unknown = set(args.controllers) - set(CONTROLLER_CLASSES)
@@ -163,7 +181,8 @@ def main(argv: list[str] | None = None) -> None:
         folder = os.path.dirname(os.path.abspath(args.out))
         if not args.out or os.path.isdir(args.out) or not os.path.isdir(folder) or not os.access(folder, os.W_OK):
             parser.error(f"--out {args.out!r} must be a file in an existing, writable folder")
-    results = [tune(name) for name in args.controllers or [c for c in CONTROLLER_CLASSES if c not in SLOW]]
+    results = [tune(name, robot=args.robot)
+               for name in args.controllers or [c for c in CONTROLLER_CLASSES if c not in SLOW]]
     for r in results:
         print(f"{r['controller']}: cost {r['cost']:.5f} at {r['point']} (grid of {r['grid_size']})")
         print(f"  gains = {r['gains']}")

@@ -38,11 +38,11 @@ def rich_spec() -> ArmSpec:
         Joint("yaw", (0.0, 0.0, 0.05), (0.0, 0.0, 0.3), (0.0, 0.0, 1.0), -math.inf, math.inf, math.inf, 30.0,
               coulomb_friction=0.4, viscous_friction=0.2),
         Joint("tool_joint", (0.0, 0.0, 0.4), (0.1, -0.2, 0.05), (0.0, -1.0, 0.0), -1.5, 2.0, 1.2, 25.0,
-              coulomb_friction=0.1),
+              coulomb_friction=0.1, armature=0.05),
         Joint("roll", (0.4, 0.0, 0.0), (0.0, 0.0, 0.0), (0.6, 0.8, 0.0), -math.inf, 3.0, 4.0, 5.0,
               viscous_friction=0.05),
         Joint("pitch", (0.02, 0.0, 0.0), (0.0, 1.5707963267948966, 0.0), (0.0, 1.0, 0.0), -2.0, math.inf,
-              math.inf, 8.0),
+              math.inf, 8.0, armature=0.002),
     )
     return ArmSpec("rich_arm", joints, (column, upper, wrist, fore), tip=(0.25, 0.01, -0.02), payload_mass=0.7,
                    payload_volume=0.0002, fluid=Fluid(1000.0, 9.80665, 2e-3),
@@ -63,6 +63,7 @@ def pinocchio_model(spec: ArmSpec):
         model.appendBodyToJoint(parent, pin.Inertia(spec.payload_mass, np.array(spec.tip), np.zeros((3, 3))),
                                 pin.SE3.Identity())
     model.gravity = pin.Motion(np.array([0.0, 0.0, -spec.fluid.gravity]), np.zeros(3))
+    model.armature = np.array([j.armature for j in spec.joints])      # the drives' rotors (crba, aba, rnea)
     return model
 
 
@@ -91,3 +92,17 @@ def warm_chain_kernels() -> None:
         model.link_poses(q)
         model.ik(model.fk(q), q)
         model.step(np.zeros(8), q, 0.01, 2)
+    # the arm env's step and the tasks' reference (uwmanip_gym._arm_env, _arm_reference), in both the single and the
+    # batched env, with the ocean physics' paths
+    import gymnasium as gym
+
+    import uwmanip_gym  # noqa: F401  (registers the ids)
+
+    for env_id in ("UWManip-Alpha5-Position-v0", "UWManip-Alpha5-Track-v0"):
+        for disturbance in ("paper", "ocean"):
+            env = gym.make(env_id, disturbance=disturbance)
+            env.reset(seed=0)
+            env.step(np.zeros(4, dtype=np.float32))
+            venv = gym.make_vec(env_id, num_envs=2, vectorization_mode="vector_entry_point", disturbance=disturbance)
+            venv.reset(seed=0)
+            venv.step(np.zeros((2, 4), dtype=np.float32))

@@ -27,7 +27,8 @@ def _warm_kernels() -> None:
     from uwmanip.compare import comparison_policies
     from uwmanip_gym.evaluation import evaluate
 
-    for env_id, policies in comparison_policies(uwmanip_gym.ENV_IDS).items():
+    paper_ids = uwmanip_gym.registry.env_ids("paper-arm")      # the controllers run on the paper's arm
+    for env_id, policies in comparison_policies(paper_ids).items():
         for batched in (None, False):            # dt 0.05: short episodes (the kernels are the same)
             evaluate(policies, env_id, [0], env_kwargs={"randomize": True, "dt": 0.05}, progress=False,
                      batched=batched)

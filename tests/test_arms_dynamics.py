@@ -297,6 +297,7 @@ def test_pinocchio_agrees_in_air_on_the_named_arms(which, build):
     model = _pin_model(spec) if build == "code" else pin.buildModelFromXML(to_urdf(spec.in_air()))
     if build == "urdf":
         model.gravity = pin.Motion(np.array([0.0, 0.0, -spec.fluid.gravity]), np.zeros(3))
+        model.armature = np.array([j.armature for j in spec.joints])     # not a URDF tag (uwmanip:drive)
     worst = _pinocchio_errors(spec, model, np.random.default_rng(201), 40)
     assert max(worst.values()) <= 1e-10, worst          # measured: <= 3e-15
 
@@ -674,3 +675,69 @@ def test_the_readme_table_of_arms_is_the_commands():
 
     readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
     assert table() in readme
+
+
+# ------------------------------------------------------------------------------------------------ the drives' armature
+def test_armature_adds_the_drives_inertia_to_the_diagonal_only():
+    """Joint.armature (the rotor's inertia times the gear ratio squared) is on M's diagonal and nowhere else, and
+    inverse dynamics carries it as armature * qdd (the bias torques do not change)."""
+    spec = alpha5()
+    bare = replace(spec, joints=tuple(replace(j, armature=0.0) for j in spec.joints))
+    arm = np.array([j.armature for j in spec.joints])
+    assert arm.min() > 0.0
+    rng = np.random.default_rng(5)
+    q, qd, qdd = rng.uniform(-2, 2, (3, 50, 4))
+    with_, without = SerialArmModel(spec), SerialArmModel(bare)
+    np.testing.assert_allclose(with_.mass_matrix(q) - without.mass_matrix(q),
+                               np.broadcast_to(np.diag(arm), (50, 4, 4)), rtol=0, atol=1e-15)
+    np.testing.assert_allclose(with_.inverse_dynamics(q, qd, qdd) - without.inverse_dynamics(q, qd, qdd), arm * qdd,
+                               rtol=0, atol=1e-13)
+    np.testing.assert_allclose(with_.bias_torque(q, qd), without.bias_torque(q, qd), rtol=0, atol=1e-14)
+    np.testing.assert_allclose(with_.kinetic_energy(q, qd) - without.kinetic_energy(q, qd),
+                               0.5 * (arm * qd * qd).sum(axis=1), rtol=1e-12)
+
+
+def test_the_alpha5_drives_are_the_profiles_joint_inertia_less_the_links():
+    """drive_armature: the dory_alpha profile's inertia about each joint axis less the datasheet link's own; the
+    wrist's (gear ratio 340.4) is the base's (1754.4) times the ratio of the squared gear ratios to within 5 %: one
+    rotor, geared down twice as much (a check on the reading of the profile's frames, docs/arms.md)."""
+    from uwmanip_gym.arms.alpha5 import GEAR_RATIO, PROFILE_JOINT_INERTIA, drive_armature
+
+    drives = drive_armature()
+    for total, armature in zip(PROFILE_JOINT_INERTIA, drives):
+        assert 0.0 < total - armature < 0.03 * total                 # the link's own is a few percent at most
+    assert drives[3] == pytest.approx(drives[0] * (GEAR_RATIO[3] / GEAR_RATIO[0]) ** 2, rel=0.05)
+    assert [j.armature for j in alpha5().joints] == list(drives)
+    assert [j.armature for j in alpha5(drives=False).joints] == [0.0] * 4
+    with pytest.raises(ValueError, match="friction must be one of"):
+        alpha5(friction="sticky")
+    with pytest.raises(TypeError, match="drives must be a bool"):
+        alpha5(drives=1)
+    profile = alpha5(friction="profile")
+    assert [j.coulomb_friction for j in profile.joints] == [0.0] * 4 and profile.joints[0].viscous_friction > 2.0
+
+
+def test_the_workspace_array_outlives_its_record():
+    """numba's records do not keep their array alive: the kernels take the record of a workspace array that their
+    caller holds (_chain.new_workspace). Were the array freed, a new allocation of its size would reuse its memory
+    and overwrite what the algorithms keep there."""
+    from numba import njit
+
+    from uwmanip_gym.layouts import CHAIN_WORKSPACE
+
+    size = CHAIN_WORKSPACE.itemsize // 8
+
+    @njit
+    def keeps(wsa):
+        ws = wsa[0]
+        ws.M[0, 0] = 1.0
+        other = np.zeros(size)
+        other[:] = 7.0
+        return ws.M[0, 0], other[0]
+
+    wsa = _chain.new_workspace()
+    assert wsa.shape == (1,) and wsa.dtype == CHAIN_WORKSPACE
+    assert keeps(wsa) == (1.0, 7.0)
+    for _ in range(200):                       # entry points that allocate their own, called often
+        q = np.random.default_rng(0).uniform(-1, 1, (3, 4))
+        SerialArmModel(alpha5()).mass_matrix(q)

@@ -286,7 +286,8 @@ def test_in_water_the_model_steps_and_its_buoyancy_is_the_specs(name):
 @pytest.mark.parametrize("name", sorted(FRICTIONLESS))
 def test_in_water_mujocos_mass_matrix_is_the_rigid_one(name):
     """MuJoCo's ellipsoid model leaves the added mass's acceleration term out: its M in water is the rigid arm's,
-    ours has the added mass (measured on the diagonal, random q: +24 to +78 % on the Alpha 5's E, D, C, 0 on B,
+    ours has the added mass (measured on the diagonal of the links' own M, the drives aside, random q: +24 to +78 %
+    on the Alpha 5's E, D, C, 0 on B,
     whose cylinders lie on its axis; +21 to +51 % on the paper's arm)."""
     spec = FRICTIONLESS[name]()
     model, data = _load(spec)
@@ -296,7 +297,8 @@ def test_in_water_mujocos_mass_matrix_is_the_rigid_one(name):
     M = _full_mass(model, data)
     _close(M, dry.mass_matrix(q))
     added = wet.mass_matrix(q) - M
-    assert np.linalg.eigvalsh(added).min() > -1e-12 and np.trace(added) > 0.2 * np.trace(M)
+    links = np.trace(M) - sum(j.armature for j in spec.joints)         # the links' own, without the drives
+    assert np.linalg.eigvalsh(added).min() > -1e-12 and np.trace(added) > 0.2 * links
 
 
 # -------------------------------------------------------------------------------- the fluid coefficients' meaning

@@ -241,6 +241,7 @@ def test_pinocchio_reads_the_arm(which):
     pin = _pin()
     spec = SPECS[which]()
     model = pin.buildModelFromXML(to_urdf(spec))
+    model.armature = np.array([j.armature for j in spec.joints])   # URDF has no tag for it (our uwmanip:drive)
     reference = _reference_model(spec)
     n = spec.n_joints
     assert model.njoints == n + 1 and model.nv == n

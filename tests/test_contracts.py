@@ -22,7 +22,7 @@ from uwmanip_gym.tasks import random_path
 from uwmanip_gym.validation import check_flag, check_int, check_real, check_seed
 
 ENV_IDS = uwmanip_gym.ENV_IDS
-DURATION = {t.env_id: t.duration for t in uwmanip_gym.registry.TASKS}     # the paper's tasks: 5 s and 7 s
+DURATION = {t.env_id: t.duration for t in uwmanip_gym.registry.TASKS}     # the tasks: 5 s and 7 s
 
 
 def make_vec(env_id, n, **kwargs):
@@ -31,8 +31,9 @@ def make_vec(env_id, n, **kwargs):
 
 def steps_until_done(env, seed=0, limit=10 ** 6):
     env.reset(seed=seed)
+    zero = np.zeros(env.action_space.shape)
     for k in range(1, limit + 1):
-        _, _, terminated, truncated, info = env.step(np.zeros(3))
+        _, _, terminated, truncated, info = env.step(zero)
         if terminated or truncated:
             return k, terminated, truncated, info
     raise AssertionError("the episode did not end")

@@ -308,7 +308,8 @@ def test_config_rejects_negative_and_non_finite(name):
     {"payload_change_probability": 1.01},
     {"friction_uncertainty": 1.0},
     {"joint_coulomb_friction": (0.1, -0.1, 0.0)},
-    {"joint_viscous_friction": (0.1, 0.2)},
+    {"joint_viscous_friction": (0.1,) * 9},
+    {"joint_viscous_friction": ()},
     {"joint_coulomb_friction": (0.1, float("nan"), 0.0)},
     {"strouhal_number": 0.0},
     {"wave_depth": 0.0},
@@ -320,6 +321,13 @@ def test_config_rejects_negative_and_non_finite(name):
 def test_config_rejects_bad_values(kwargs):
     with pytest.raises(ValueError, match=next(iter(kwargs))):
         DisturbanceConfig(**kwargs)
+
+
+def test_the_paper_arm_needs_three_values_of_per_joint_friction():
+    config = DisturbanceConfig(joint_viscous_friction=(0.1, 0.2))          # one per joint: valid for a 2-joint arm
+    with pytest.raises(ValueError, match="joint_viscous_friction has 2 values, but the paper's arm has 3 joints"):
+        gym.make("UWManip-Track-v0", disturbance=config)
+    gym.make("UWManip-Track-v0", disturbance=DisturbanceConfig(joint_viscous_friction=(0.0,) * 5))   # zeros: none
 
 
 @pytest.mark.parametrize("kwargs", [{"finite_length_drag": 1}, {"finite_length_drag": "yes"},

@@ -41,8 +41,13 @@ def stack(infos, key):
     return np.array([i[key] for i in infos])
 
 
-def random_actions(seed, n=200):
-    return np.random.default_rng(seed).uniform(-1.0, 1.0, size=(n, 3)).astype(np.float32)
+def random_actions(seed, n=200, joints=3):
+    return np.random.default_rng(seed).uniform(-1.0, 1.0, size=(n, joints)).astype(np.float32)
+
+
+def joint_width(key: str, env_id: str) -> int:
+    """The size of an info vector: the robot's joints, or 3 for a position or velocity in space."""
+    return 3 if key in ("ee_pos", "ee_ref", "current") else uwmanip_gym.registry.n_joints(env_id)
 
 
 # ---- environment checkers ---------------------------------------------------------------------------------------
@@ -73,10 +78,11 @@ def test_sb3_env_checker(env_id, kwargs):
 @pytest.mark.parametrize("env_id", ENV_IDS)
 def test_observation_in_space_float32_finite(env_id, kwargs):
     env = gym.make(env_id, **kwargs)
-    size = 12 if kwargs.get("encoder_only") else 15
+    n = uwmanip_gym.registry.n_joints(env_id)
+    size = 4 * n if kwargs.get("encoder_only") else 5 * n
     assert env.observation_space.shape == (size,)
     assert env.observation_space.dtype == np.float32
-    assert env.action_space.shape == (3,) and env.action_space.dtype == np.float32
+    assert env.action_space.shape == (n,) and env.action_space.dtype == np.float32
     assert np.all(env.action_space.low == -1.0) and np.all(env.action_space.high == 1.0)
     obs, _ = env.reset(seed=3)
     rng = np.random.default_rng(0)
@@ -84,7 +90,7 @@ def test_observation_in_space_float32_finite(env_id, kwargs):
         assert obs.dtype == np.float32 and obs.shape == (size,)
         assert np.all(np.isfinite(obs))
         assert env.observation_space.contains(obs), f"obs out of the space at step {k}: {obs}"
-        obs, r, terminated, truncated, info = env.step(rng.uniform(-1, 1, 3))
+        obs, r, terminated, truncated, info = env.step(rng.uniform(-1, 1, n))
         assert isinstance(r, float) and math.isfinite(r)
         assert isinstance(terminated, bool) and isinstance(truncated, bool)
         assert not terminated
@@ -95,7 +101,7 @@ def test_observation_in_space_float32_finite(env_id, kwargs):
 @pytest.mark.parametrize("disturbance", ["paper", "rough"])
 @pytest.mark.parametrize("env_id", ENV_IDS)
 def test_same_seed_bitwise_identical_episode(env_id, disturbance):
-    acts = random_actions(11)
+    acts = random_actions(11, joints=uwmanip_gym.registry.n_joints(env_id))
     runs = []
     for _ in range(2):
         env = gym.make(env_id, disturbance=disturbance)   # a fresh env each time
@@ -204,8 +210,9 @@ def test_list_and_int_actions_accepted(env):
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
 def test_out_of_range_actions_are_clipped(env_id):
-    big = np.array([5.0, -7.5, 1e6])
-    clipped = np.array([1.0, -1.0, 1.0])
+    n = uwmanip_gym.registry.n_joints(env_id)
+    big = np.resize([5.0, -7.5, 1e6], n)
+    clipped = np.resize([1.0, -1.0, 1.0], n)
     runs = []
     for a in (big, clipped):
         e = gym.make(env_id)
@@ -217,8 +224,8 @@ def test_out_of_range_actions_are_clipped(env_id):
     for key in INFO_ARRAY_KEYS + INFO_SCALAR_KEYS:
         assert np.array_equal(stack(i1, key), stack(i2, key)), key
     # the commanded torque is the clipped action times the limits, and the effort term sees the clipped action
-    assert np.allclose(i1[1]["tau"], clipped * np.array(ArmParams().torque_limits))
-    assert i1[1]["reward_effort"] == pytest.approx(-0.01 * 3.0)
+    assert np.allclose(i1[1]["tau"], clipped * gym.make(env_id).unwrapped.torque_limits)
+    assert i1[1]["reward_effort"] == pytest.approx(-0.01 * n)
     # and a saturating action is really different from a moderate one (the test above can fail)
     e = gym.make(env_id)
     o3, _, _ = rollout(e, 42, [0.5 * clipped] * 5)
@@ -296,16 +303,16 @@ def test_info_keys_and_reward_decomposition(env_id):
     for key in REQUIRED_INFO_KEYS + ("qd_ref", "qdd_ref", "tau", "t", "payload_mass", "diverged"):
         assert key in info, f"reset info lacks {key}"
     for key in INFO_ARRAY_KEYS:
-        assert np.shape(info[key]) == (3,) and np.all(np.isfinite(info[key])), key
+        assert np.shape(info[key]) == (joint_width(key, env_id),) and np.all(np.isfinite(info[key])), key
     assert info["t"] == 0.0
     rng = np.random.default_rng(1)
     for k in range(1, 101):
-        a = rng.uniform(-1.3, 1.3, 3)
+        a = rng.uniform(-1.3, 1.3, uwmanip_gym.registry.n_joints(env_id))
         obs, r, terminated, truncated, info = e.step(a)
         for key in REQUIRED_INFO_KEYS:
             assert key in info, f"step info lacks {key}"
         for key in INFO_ARRAY_KEYS:
-            assert np.shape(info[key]) == (3,) and np.all(np.isfinite(info[key])), key
+            assert np.shape(info[key]) == (joint_width(key, env_id),) and np.all(np.isfinite(info[key])), key
         assert info["t"] == pytest.approx(0.01 * k)
         terms = (info["reward_tracking"], info["reward_velocity"], info["reward_effort"])
         assert all(t <= 0.0 for t in terms)
@@ -317,7 +324,7 @@ def test_info_keys_and_reward_decomposition(env_id):
         assert info["reward_velocity"] == pytest.approx(-weights[1] * np.sum((info["qd_ref"] - info["qd"]) ** 2),
                                                         rel=1e-10, abs=1e-15)
         assert info["reward_effort"] == pytest.approx(-weights[2] * np.sum(ac ** 2), rel=1e-10)
-        assert np.allclose(info["tau"], ac * np.array(ArmParams().torque_limits))
+        assert np.allclose(info["tau"], ac * e.unwrapped.torque_limits)
         # the tip position is the forward kinematics of the true joint angles
         assert np.allclose(info["ee_pos"], e.unwrapped.plant.fk(info["q"]), atol=1e-12)
     assert info["reward_tracking"] < 0.0 and info["reward_velocity"] < 0.0
@@ -442,7 +449,7 @@ def test_obs_matches_info(env_id, encoder_only):
             else:
                 noise.append(parts["q"] - info["q"])
                 assert np.all(np.abs(parts["q"] - info["q"]) < 5e-3)     # 10 sigma of q_noise_std = 5e-4
-            obs, _, _, _, info = e.step(rng.uniform(-1, 1, 3))
+            obs, _, _, _, info = e.step(rng.uniform(-1, 1, uwmanip_gym.registry.n_joints(env_id)))
         if disturbance == "paper":
             noise = np.array(noise)
             assert 2.5e-4 < noise.std() < 1e-3, noise.std()        # q_noise_std = 5e-4 rad
@@ -455,7 +462,7 @@ def test_rgb_array_render(env_id):
     e = gym.make(env_id, render_mode="rgb_array")
     e.reset(seed=0)
     for _ in range(5):
-        e.step(np.array([0.5, 0.5, 0.5]))
+        e.step(np.full(uwmanip_gym.registry.n_joints(env_id), 0.5))
     img = e.render()
     assert isinstance(img, np.ndarray)
     assert img.ndim == 3 and img.shape[2] == 3 and img.shape[0] > 50 and img.shape[1] > 50

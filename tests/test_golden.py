@@ -75,10 +75,10 @@ CPU_SETTINGS = {
 EVAL_SEEDS = range(6)              # randomised episodes of every comparison policy, in the cross-CPU test
 
 
-def actions(n: int = STEPS) -> np.ndarray:
+def actions(n: int = STEPS, joints: int = 3) -> np.ndarray:
     """A fixed action sequence: smooth sweeps of each joint, with saturating (clipped) stretches."""
     k = np.arange(n)[:, None]
-    j = np.arange(3)[None, :]
+    j = np.arange(joints)[None, :]
     return (1.4 * np.sin(0.13 * k + 1.7 * j) * np.cos(0.05 * k / (j + 1))).astype(np.float32)
 
 
@@ -86,8 +86,9 @@ def cases() -> list[tuple[str, str, dict, int]]:
     out = []
     for env_id in uwmanip_gym.ENV_IDS:
         for variant, kwargs in VARIANTS.items():
-            if variant == "literal" and uwmanip_gym.registry.task(env_id).kind != "path":
-                continue                  # the path reading only matters for a path task
+            entry = uwmanip_gym.registry.task(env_id)
+            if variant == "literal" and (entry.kind != "path" or entry.robot != "paper-arm"):
+                continue                  # the path reading only matters for the paper arm's path task
             for seed in SEEDS:
                 out.append((f"{env_id}/{variant}/seed={seed}", env_id, kwargs, seed))
     return out
@@ -111,7 +112,7 @@ def run_case(env_id: str, kwargs: dict, seed: int, params: ArmParams | None = No
     obs, info = env.reset(seed=seed)
     names, first = _row(obs, info, (0.0, 0.0, 0.0))
     rows = [first]
-    for k, a in enumerate(actions(), start=1):
+    for k, a in enumerate(actions(joints=env.action_space.shape[0]), start=1):
         obs, reward, terminated, truncated, info = env.step(a)
         step_names, row = _row(obs, info, (reward, terminated, truncated))
         assert step_names == names, "the info keys of a step differ from those of reset"
@@ -239,6 +240,8 @@ def test_a_small_change_of_the_arm_fails_the_golden_test(field, params):
     golden = _golden()
     worst = 0.0
     for name, env_id, kwargs, seed in cases():
+        if uwmanip_gym.registry.task(env_id).robot != "paper-arm":
+            continue                     # ArmParams are the paper arm's
         worst = max(worst, deviation(run_case(env_id, kwargs, seed, params)[1], golden[name][1])[0])
         if worst > 100 * GOLDEN_RTOL:
             return
@@ -253,7 +256,8 @@ def policy_metrics() -> dict[str, np.ndarray]:
     from uwmanip_gym.evaluation import evaluate
 
     out = {}
-    for env_id, policies in comparison_policies(uwmanip_gym.ENV_IDS).items():
+    paper_ids = uwmanip_gym.registry.env_ids("paper-arm")          # the controllers run on the paper's arm
+    for env_id, policies in comparison_policies(paper_ids).items():
         ev = evaluate(policies, env_id, EVAL_SEEDS, env_kwargs={"randomize": True}, keep_traces=False,
                       progress=False)
         for r in ev.episodes:

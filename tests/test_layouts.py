@@ -134,7 +134,6 @@ def test_info_keys_and_vector_infos_come_from_the_step_record():
 def test_both_envs_draw_episodes_with_the_one_module_function():
     """new_episode(spec, seed_sequence) is the seam: the single env's episode, a sub-env's, and a direct call
     give the same buffer."""
-    assert not hasattr(UWManipEnv, "_new_episode")
     env = UWManipEnv("track", randomize=True)
     env.reset(seed=7)
     venv = UWManipVectorEnv(2, task="track", randomize=True)

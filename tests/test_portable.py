@@ -137,3 +137,15 @@ def test_solve3_equals_lapack_to_rounding():
     np.testing.assert_allclose(got, np.linalg.solve(a, b[..., None])[..., 0], rtol=1e-12, atol=1e-12)
     # a row is independent of the others (the same bits alone as in a batch)
     assert pm.solve3(a[5:6], b[5:6], np.empty((1, 3)))[0].tobytes() == got[5].tobytes()
+
+
+@pytest.mark.parametrize("n", [1, 2, 4, 8])
+def test_solve_equals_lapack_to_rounding_for_n_unknowns(n):
+    """The n x n elimination (the observer of any arm): LAPACK's answer to rounding, and for n = 3 solve3's bits."""
+    rng = np.random.default_rng(n)
+    a = rng.normal(size=(500, n, n)) + 3.0 * np.eye(n)
+    b = rng.normal(size=(500, n))
+    got = pm.solve(a, b, np.empty_like(b))
+    np.testing.assert_allclose(got, np.linalg.solve(a, b[..., None])[..., 0], rtol=1e-11, atol=1e-11)
+    a3, b3 = rng.normal(size=(50, 3, 3)) + 3.0 * np.eye(3), rng.normal(size=(50, 3))
+    assert pm.solve(a3, b3, np.empty_like(b3)).tobytes() == pm.solve3(a3, b3, np.empty_like(b3)).tobytes()

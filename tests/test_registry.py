@@ -14,6 +14,7 @@ import pytest
 
 import uwmanip_gym
 from uwmanip_gym import registry
+from uwmanip_gym.arms.tasks import ArmPath, ArmSetpoint
 from uwmanip_gym.tasks import PathTask, SetpointTask
 
 
@@ -28,7 +29,7 @@ def test_every_entry_is_a_registered_gymnasium_id_that_runs_its_task():
         env = gym.make(entry.env_id)
         task = env.unwrapped.task
         assert task == entry.build(robot.params(), "shoulder")
-        assert isinstance(task, SetpointTask if entry.kind == "setpoint" else PathTask)
+        assert isinstance(task, (SetpointTask, ArmSetpoint) if entry.kind == "setpoint" else (PathTask, ArmPath))
         assert env.spec.max_episode_steps == round(entry.duration / env.unwrapped.dt)
         assert env.unwrapped.task_kind == {"setpoint": "position", "path": "track"}[entry.kind]
         env.close()
@@ -80,7 +81,8 @@ def test_every_consumer_reads_the_registry():
     assert {t.figures[0].file for t in registry.TASKS} and len({f.file for t in registry.TASKS for f in t.figures}) \
         == sum(len(t.figures) for t in registry.TASKS), "two tasks would overwrite each other's figures"
     assert TASK_NAMES == registry.task_names()
-    assert tune.TASKS == tuple(t.env_id for t in registry.TASKS if t.tune)
+    assert tune.TASKS == tuple(t.env_id for t in registry.TASKS if t.tune and t.robot == "paper-arm")
+    assert tune.tasks_of("alpha5") == registry.env_ids("alpha5")
     parser = cli.build_parser()
     sub = next(a for a in parser._actions if a.dest == "command").choices
     tasks = next(a for a in sub["compare"]._actions if a.dest == "tasks")
@@ -89,7 +91,7 @@ def test_every_consumer_reads_the_registry():
     for entry in registry.TASKS:
         assert cli._figures(entry.env_id, 7) == [(f.file, f.function, {"seed": 7} if f.seeded else {})
                                                  for f in entry.figures]
-        assert entry.title in tasks.help
+        assert entry.title in tasks.help or entry.robot != "paper-arm"      # compare's tasks: the paper's
 
 
 def test_sweeps_take_exactly_the_registered_ids():

@@ -27,8 +27,8 @@ INFO_KEYS = ("q", "qd", "q_ref", "qd_ref", "qdd_ref", "ee_pos", "ee_ref", "curre
 STAGGER_KW = dict(max_joint_speed=2.0, max_episode_steps=10)
 
 
-def draw_actions(seed, n, steps, push_first=True):
-    a = np.random.default_rng(seed).uniform(-1.0, 1.0, size=(steps, n, 3)).astype(np.float32)
+def draw_actions(seed, n, steps, push_first=True, joints=3):
+    a = np.random.default_rng(seed).uniform(-1.0, 1.0, size=(steps, n, joints)).astype(np.float32)
     if push_first:
         a[:, 0] = 1.0
     return a
@@ -61,7 +61,7 @@ def test_reset_and_step_return_sb3_types(env_id):
     assert obs.dtype == np.float32
     assert all(env.observation_space.contains(o) for o in obs)
     assert len(env.reset_infos) == n
-    obs, rew, dones, infos = env.step(np.zeros((n, 3), dtype=np.float32))
+    obs, rew, dones, infos = env.step(np.zeros((n, *env.action_space.shape), dtype=np.float32))
     assert isinstance(obs, np.ndarray) and obs.shape == (n, *env.observation_space.shape) and obs.dtype == np.float32
     assert isinstance(rew, np.ndarray) and rew.shape == (n,) and rew.dtype == np.float32
     assert isinstance(dones, np.ndarray) and dones.shape == (n,) and dones.dtype == np.bool_
@@ -104,7 +104,7 @@ def test_matches_sb3_dummy_vec_env(env_id):
     """Observations, rewards, dones, terminal_observation and TimeLimit.truncated equal those of SB3's
     DummyVecEnv over gym.make envs, through both terminations and truncations."""
     n, steps = 3, 35
-    actions = draw_actions(1, n, steps)
+    actions = draw_actions(1, n, steps, joints=uwmanip_gym.registry.n_joints(env_id))
     ours = make_sb3_vec_env(env_id, n, seed=3, **STAGGER_KW)
     ref = dummy_vec_env(env_id, n, **STAGGER_KW)
     ref.seed(3)

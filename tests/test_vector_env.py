@@ -79,9 +79,9 @@ def vector_rollout(venv, seed, actions):
     return np.array(observations), np.array(rewards), np.array(terms), np.array(truncs), infos
 
 
-def draw_actions(seed, n, steps, scale=1.3):
-    """Per-sub-env action sequences (N, T, 3), partly outside [-1, 1] so that clipping is exercised."""
-    return np.random.default_rng(seed).uniform(-scale, scale, size=(n, steps, 3)).astype(np.float32)
+def draw_actions(seed, n, steps, scale=1.3, joints=3):
+    """Per-sub-env action sequences (N, T, joints), partly outside [-1, 1] so that clipping is exercised."""
+    return np.random.default_rng(seed).uniform(-scale, scale, size=(n, steps, joints)).astype(np.float32)
 
 
 def assert_close(actual, expected, what):
@@ -114,7 +114,7 @@ def test_make_vec_returns_native_vector_env(env_id):
     assert venv.observation_space == batch_space(single.observation_space, n)
     assert venv.action_space == batch_space(single.action_space, n)
     assert venv.observation_space.shape == (n, single.observation_space.shape[0])
-    assert venv.action_space.shape == (n, 3)
+    assert venv.action_space.shape == (n, uwmanip_gym.registry.n_joints(env_id))
     assert venv.metadata["autoreset_mode"] is AutoresetMode.NEXT_STEP
     venv.close()
     single.close()
@@ -125,13 +125,14 @@ def test_make_vec_defaults_to_vector_entry_point_and_passes_kwargs(env_id):
     venv = gym.make_vec(env_id, num_envs=2, max_episode_steps=5, encoder_only=True, autoreset_mode="same_step")
     assert isinstance(venv.unwrapped, UWManipVectorEnv)
     assert venv.unwrapped.max_episode_steps == 5
-    assert venv.single_observation_space.shape == (uwmanip_gym.ObsLayout(encoder_only=True).size,) == (12,)
+    joints = uwmanip_gym.registry.n_joints(env_id)
+    assert venv.single_observation_space.shape == (uwmanip_gym.ObsLayout(True, joints).size,) == (4 * joints,)
     assert venv.metadata["autoreset_mode"] is AutoresetMode.SAME_STEP
 
 
 # ---- batched == single ---------------------------------------------------------------------------------------------
 def _check_batched_equals_single(env_id, n, seeds, vector_seed, steps=20, **kwargs):
-    actions = draw_actions(1000 + n, n, steps)
+    actions = draw_actions(1000 + n, n, steps, joints=uwmanip_gym.registry.n_joints(env_id))
     venv = make_vec(env_id, n, **kwargs)
     v_obs, v_rew, v_term, v_trunc, v_infos = vector_rollout(venv, vector_seed, actions)
     assert v_obs.dtype == np.float32
@@ -199,7 +200,7 @@ def _single_two_episodes(env_id, seed, first_actions, second_actions, max_episod
 @pytest.mark.parametrize("env_id", ENV_IDS)
 def test_next_step_autoreset_after_truncation(env_id):
     n, T = 3, 5
-    actions = draw_actions(7, n, 2 * T + 2)
+    actions = draw_actions(7, n, 2 * T + 2, joints=uwmanip_gym.registry.n_joints(env_id))
     venv = make_vec(env_id, n, max_episode_steps=T)
     venv.reset(seed=SEEDS3)
     results = [venv.step(actions[:, k]) for k in range(2 * T + 1)]
@@ -243,7 +244,7 @@ def test_next_step_autoreset_ignores_the_action_of_the_resetting_sub_env():
 @pytest.mark.parametrize("env_id", ENV_IDS)
 def test_same_step_autoreset_after_truncation(env_id):
     n, T = 3, 5
-    actions = draw_actions(8, n, 2 * T)
+    actions = draw_actions(8, n, 2 * T, joints=uwmanip_gym.registry.n_joints(env_id))
     venv = make_vec(env_id, n, max_episode_steps=T, autoreset_mode="same_step")
     venv.reset(seed=SEEDS3)
     results = [venv.step(actions[:, k]) for k in range(2 * T)]

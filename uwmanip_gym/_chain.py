@@ -104,9 +104,15 @@ def inertia_to_parent(R, p, inertia, out, tmp):
 # ---- workspace ---------------------------------------------------------------------------------------------------
 @njit(cache=True)
 def new_workspace():
-    """The scratch of the algorithms: a :data:`~uwmanip_gym.layouts.CHAIN_WORKSPACE` record, allocated once per
-    caller and passed by reference (a record costs no reference counting per call, unlike a tuple of arrays)."""
-    return np.zeros(1, CHAIN_WORKSPACE)[0]
+    """The scratch of the algorithms: an array of one :data:`~uwmanip_gym.layouts.CHAIN_WORKSPACE` record, allocated
+    once per caller; the algorithms take the record ``wsa[0]`` (passed by reference: a record costs no reference
+    counting per call, unlike a tuple of arrays).
+
+    A record does not keep its array alive in numba: the array must outlive every use of its record. So an entry
+    point passes the new array to an inner function as an argument (which its caller holds until the call
+    returns), and only that function takes ``ws = wsa[0]``. Taking the record in the function that made the array
+    frees the array right there, and the record then points into freed memory (tests/test_arms_dynamics.py)."""
+    return np.zeros(1, CHAIN_WORKSPACE)
 
 
 @njit(cache=True, inline='always')
@@ -324,6 +330,8 @@ def rnea(c, q, qd, qdd, water_v, water_a, lift, lifting, accelerating, loads, ws
                 f[i, k] -= ext[k]
     for i in range(c.n - 1, -1, -1):
         tau[i] = c.axis[i, 0] * f[i, 0] + c.axis[i, 1] * f[i, 1] + c.axis[i, 2] * f[i, 2]
+        if c.armature[i] != 0.0:                   # the drive's rotor, geared: armature qdd at the joint
+            tau[i] += c.armature[i] * qdd[i]
         if i > 0:
             _force_to_parent(R, c.joint_p[i], i, f[i], f[i - 1])
 
@@ -345,7 +353,7 @@ def crba(c, ws, M):
     for i in range(n):
         for r_ in range(6):
             F[r_] = Ic[i, r_, 0] * c.axis[i, 0] + Ic[i, r_, 1] * c.axis[i, 1] + Ic[i, r_, 2] * c.axis[i, 2]
-        M[i, i] = c.axis[i, 0] * F[0] + c.axis[i, 1] * F[1] + c.axis[i, 2] * F[2]
+        M[i, i] = c.axis[i, 0] * F[0] + c.axis[i, 1] * F[1] + c.axis[i, 2] * F[2] + c.armature[i]
         j = i
         while j > 0:
             for k in range(6):
@@ -663,8 +671,13 @@ def tip_ik(c, target, q0, lower, upper, damping, tol, iters, ws, q):
 
 @njit(cache=True)
 def batch_ik(coef, target, q0, lower, upper, damping, tol, iters, out, dist):
+    return _batch_ik(coef, target, q0, lower, upper, damping, tol, iters, out, dist, new_workspace())
+
+
+@njit(cache=True)
+def _batch_ik(coef, target, q0, lower, upper, damping, tol, iters, out, dist, wsa):
+    ws = wsa[0]                     # the record of a workspace array the caller holds
     c = coef.view(CHAIN)[0]
-    ws = new_workspace()
     for b in range(target.shape[0]):
         dist[b] = tip_ik(c, target[b], q0[b], lower, upper, damping, tol, iters, ws, out[b])
 
@@ -686,6 +699,7 @@ def energies(c, q, qd, ws):
             for k in range(6):
                 acc += c.inertia[i, r_, k] * v[i, k]
             kinetic += 0.5 * v[i, r_] * acc
+        kinetic += 0.5 * c.armature[i] * qd[i] * qd[i]
         zc = o[i, 2] + W[i, 2, 0] * c.com[i, 0] + W[i, 2, 1] * c.com[i, 1] + W[i, 2, 2] * c.com[i, 2]
         zb = o[i, 2] + W[i, 2, 0] * c.cob[i, 0] + W[i, 2, 1] * c.cob[i, 1] + W[i, 2, 2] * c.cob[i, 2]
         potential += c.weight[i] * zc - c.buoyancy[i] * zb
@@ -695,8 +709,13 @@ def energies(c, q, qd, ws):
 # ---- batched entry points for Python callers (a CHAIN buffer in, float64 arrays out) --------------------------------
 @njit(cache=True)
 def batch_mass(coef, q, out):
+    return _batch_mass(coef, q, out, new_workspace())
+
+
+@njit(cache=True)
+def _batch_mass(coef, q, out, wsa):
+    ws = wsa[0]                     # the record of a workspace array the caller holds
     c = coef.view(CHAIN)[0]
-    ws = new_workspace()
     M = ws.M
     for b in range(q.shape[0]):
         joint_rotations(c, q[b], ws)
@@ -708,16 +727,26 @@ def batch_mass(coef, q, out):
 
 @njit(cache=True)
 def batch_rnea(coef, q, qd, qdd, v, a, lift, lifting, accelerating, loads, out):
+    return _batch_rnea(coef, q, qd, qdd, v, a, lift, lifting, accelerating, loads, out, new_workspace())
+
+
+@njit(cache=True)
+def _batch_rnea(coef, q, qd, qdd, v, a, lift, lifting, accelerating, loads, out, wsa):
+    ws = wsa[0]                     # the record of a workspace array the caller holds
     c = coef.view(CHAIN)[0]
-    ws = new_workspace()
     for b in range(q.shape[0]):
         rnea(c, q[b], qd[b], qdd[b], v[b], a[b], lift, lifting, accelerating, loads, ws, out[b])
 
 
 @njit(cache=True)
 def batch_forward(coef, q, qd, tau, v, a, lift, friction, lifting, accelerating, out):
+    return _batch_forward(coef, q, qd, tau, v, a, lift, friction, lifting, accelerating, out, new_workspace())
+
+
+@njit(cache=True)
+def _batch_forward(coef, q, qd, tau, v, a, lift, friction, lifting, accelerating, out, wsa):
+    ws = wsa[0]                     # the record of a workspace array the caller holds
     c = coef.view(CHAIN)[0]
-    ws = new_workspace()
     ok = True
     for b in range(q.shape[0]):
         ok &= accelerations(c, q[b], qd[b], tau[b], v[b], a[b], lift, friction, lifting, accelerating, ws, out[b])
@@ -726,8 +755,13 @@ def batch_forward(coef, q, qd, tau, v, a, lift, friction, lifting, accelerating,
 
 @njit(cache=True)
 def batch_advance(coef, x, tau, v, dt, nsub, friction):
+    return _batch_advance(coef, x, tau, v, dt, nsub, friction, new_workspace())
+
+
+@njit(cache=True)
+def _batch_advance(coef, x, tau, v, dt, nsub, friction, wsa):
+    ws = wsa[0]                     # the record of a workspace array the caller holds
     c = coef.view(CHAIN)[0]
-    ws = new_workspace()
     zero3 = np.zeros(3)
     lift = np.zeros((MAX_CHAIN_CYLINDERS, N_STRIPS))
     ok = True
@@ -738,16 +772,26 @@ def batch_advance(coef, x, tau, v, dt, nsub, friction):
 
 @njit(cache=True)
 def batch_tip(coef, q, out):
+    return _batch_tip(coef, q, out, new_workspace())
+
+
+@njit(cache=True)
+def _batch_tip(coef, q, out, wsa):
+    ws = wsa[0]                     # the record of a workspace array the caller holds
     c = coef.view(CHAIN)[0]
-    ws = new_workspace()
     for b in range(q.shape[0]):
         tip_position(c, q[b], ws, out[b])
 
 
 @njit(cache=True)
 def batch_jacobian(coef, q, out):
+    return _batch_jacobian(coef, q, out, new_workspace())
+
+
+@njit(cache=True)
+def _batch_jacobian(coef, q, out, wsa):
+    ws = wsa[0]                     # the record of a workspace array the caller holds
     c = coef.view(CHAIN)[0]
-    ws = new_workspace()
     p = np.empty(3)
     for b in range(q.shape[0]):
         tip_jacobian(c, q[b], ws, out[b], p)
@@ -755,8 +799,13 @@ def batch_jacobian(coef, q, out):
 
 @njit(cache=True)
 def batch_energies(coef, q, qd, out):
+    return _batch_energies(coef, q, qd, out, new_workspace())
+
+
+@njit(cache=True)
+def _batch_energies(coef, q, qd, out, wsa):
+    ws = wsa[0]                     # the record of a workspace array the caller holds
     c = coef.view(CHAIN)[0]
-    ws = new_workspace()
     for b in range(q.shape[0]):
         out[b, 0], out[b, 1] = energies(c, q[b], qd[b], ws)
 
@@ -764,8 +813,13 @@ def batch_energies(coef, q, qd, out):
 @njit(cache=True)
 def link_poses(coef, q, W, o):
     """Each link's axes (n, 3, 3) and origin (n, 3) in the world at one q (for rendering and exports)."""
+    return _link_poses(coef, q, W, o, new_workspace())
+
+
+@njit(cache=True)
+def _link_poses(coef, q, W, o, wsa):
+    ws = wsa[0]                     # the record of a workspace array the caller holds
     c = coef.view(CHAIN)[0]
-    ws = new_workspace()
     frames(c, q, ws)
     for i in range(c.n):
         for r_ in range(3):

@@ -26,6 +26,7 @@ from uwmanip_gym.layouts import EPISODE, N_STRIPS, N_WAVES, OBS_ENCODER, OBS_FUL
 from uwmanip_gym.streams import counter_normal_pair, normal3
 
 STATUS_OK, STATUS_DIVERGED, STATUS_BAD_ACTION = 0, 1, -1
+STATUS_BAD_REFERENCE = 2                    # the arm env's: its task's reference could not be solved
 Q_MAX = 1e3                                 # |q| [rad] beyond which the state counts as a runaway
 
 
@@ -99,6 +100,55 @@ def _copy_flow(dst, src):
             dst.lift[k, j] = src.lift[k, j]
 
 
+@njit(cache=True, inline='always')
+def add_waves(exo, st, fl):
+    """Add the waves' orbital velocity at the middle of the coming step to fl.v, set their acceleration fl.a, and
+    turn each component's phase on to the next step (docs/model.md, section 12). Any env's records (EXO, STATE,
+    FLOW or the arm env's) that have these fields."""
+    uh = 0.0
+    w = 0.0
+    ah = 0.0
+    aw = 0.0
+    for i in range(N_WAVES):
+        cp = st.wave_phase[i, 0]
+        sp = st.wave_phase[i, 1]
+        uh += exo.wave_u[i] * cp
+        w += exo.wave_u[i] * sp
+        ah += exo.wave_a[i] * sp
+        aw -= exo.wave_a[i] * cp
+        rc = exo.wave_rot[i, 0]               # psi_i = eps_i - omega_i t turns by -omega_i dt
+        rs = exo.wave_rot[i, 1]
+        st.wave_phase[i, 0] = cp * rc + sp * rs
+        st.wave_phase[i, 1] = sp * rc - cp * rs
+    fl.v[0] += uh * exo.wave_dir[0]
+    fl.v[1] += uh * exo.wave_dir[1]
+    fl.v[2] += w
+    fl.a[0] = ah * exo.wave_dir[0]
+    fl.a[1] = ah * exo.wave_dir[1]
+    fl.a[2] = aw
+    fl.accelerating = True
+
+
+@njit(cache=True, inline='always')
+def initial_current(e):
+    """The water velocity of step 0, drawn from the Gauss-Markov current's stationary law (current normals 0..2)."""
+    z = normal3(e.keys.current, 0)
+    for i in range(3):
+        e.state.v[i] = e.exo.mu[i] + e.exo.sig_stat[i] * z[i]
+
+
+@njit(cache=True, inline='always')
+def next_current(e, k):
+    """v_k -> v_(k+1): the Gauss-Markov water velocity's exact AR(1) discretisation, with current normals
+    4(k+1) .. 4(k+1) + 2 (normals 0 .. 2 drew v_0)."""
+    z = normal3(e.keys.current, k + 1)
+    st = e.state
+    exo = e.exo
+    for i in range(3):
+        mu = exo.mu[i]
+        st.v[i] = mu + exo.phi * (st.v[i] - mu) + exo.sig_innov[i] * z[i]
+
+
 @njit(cache=True)
 def _form_flow(e):
     """The water's motion in the coming step k (state.flow) at the state x_k: the current plus the waves at the
@@ -112,28 +162,7 @@ def _form_flow(e):
     fl.accelerating = False
     fl.lifting = False
     if exo.waves:
-        uh = 0.0
-        w = 0.0
-        ah = 0.0
-        aw = 0.0
-        for i in range(N_WAVES):
-            cp = st.wave_phase[i, 0]
-            sp = st.wave_phase[i, 1]
-            uh += exo.wave_u[i] * cp
-            w += exo.wave_u[i] * sp
-            ah += exo.wave_a[i] * sp
-            aw -= exo.wave_a[i] * cp
-            rc = exo.wave_rot[i, 0]               # psi_i = eps_i - omega_i t turns by -omega_i dt
-            rs = exo.wave_rot[i, 1]
-            st.wave_phase[i, 0] = cp * rc + sp * rs
-            st.wave_phase[i, 1] = sp * rc - cp * rs
-        fl.v[0] += uh * exo.wave_dir[0]
-        fl.v[1] += uh * exo.wave_dir[1]
-        fl.v[2] += w
-        fl.a[0] = ah * exo.wave_dir[0]
-        fl.a[1] = ah * exo.wave_dir[1]
-        fl.a[2] = aw
-        fl.accelerating = True
+        add_waves(exo, st, fl)
     if exo.lifting:
         x = st.x
         dt = e.settings.dt
@@ -216,11 +245,9 @@ def reset_one(episode, record, obs):
     e = episode.view(EPISODE)[0]
     r = record.view(STEP_RECORD)[0]
     st = e.state
-    exo = e.exo
     st.k = 0
-    z = normal3(e.keys.current, 0)
+    initial_current(e)
     for i in range(3):
-        st.v[i] = exo.mu[i] + exo.sig_stat[i] * z[i]
         st.tau[i] = 0.0
         r.tau[i] = 0.0
     _form_flow(e)
@@ -267,12 +294,7 @@ def step_one(episode, action, record, obs):
             status = STATUS_DIVERGED
     if status == STATUS_DIVERGED:                 # keep the last finite state; the episode terminates
         x[0], x[1], x[2], x[3], x[4], x[5] = x0, x1, x2, x3, x4, x5
-    # Gauss-Markov water velocity, exact AR(1) discretisation; current normals 4(k+1) .. 4(k+1) + 2 drive
-    # v_k -> v_(k+1) (normals 0 .. 2 drew v_0)
-    z = normal3(e.keys.current, k + 1)
-    for i in range(3):
-        mu = exo.mu[i]
-        st.v[i] = mu + exo.phi * (st.v[i] - mu) + exo.sig_innov[i] * z[i]
+    next_current(e, k)
     st.k = k + 1
     _form_flow(e)
     _observe(e, a_sq, r, obs)

@@ -22,7 +22,8 @@ from uwmanip_gym.params import ArmParams
 from uwmanip_gym.streams import StreamKeys, counter_uniforms
 from uwmanip_gym.validation import check_flag, check_real, check_reals
 
-__all__ = ["DisturbanceConfig", "EpisodeDraw", "PROFILES", "check_plant_range", "draw_episode", "friction_changes",
+__all__ = ["DisturbanceConfig", "EpisodeDraw", "PROFILES", "check_plant_range", "draw_episode", "draw_exogenous",
+           "friction_changes",
            "plant_changes", "resolve_disturbance", "sample_plant"]
 
 # Admissible ranges (SI units): (low, high, high excluded). They keep every signal finite and the observation
@@ -54,9 +55,18 @@ BOUNDS: dict[str, tuple[float, float, bool]] = {
     "wave_depth": (0.0, 1e4, False),                     # and > 0
 }
 PAIRS = ("payload_range", "payload_change_window", "payload_change_mass")
-TRIPLES = ("joint_coulomb_friction", "joint_viscous_friction")
+PER_JOINT = ("joint_coulomb_friction", "joint_viscous_friction")     # one value per joint (3 on the paper's arm)
+MAX_JOINTS = 8
 FLAGS = ("finite_length_drag",)
 OPEN_BELOW = ("current_time_constant", "strouhal_number", "wave_depth")
+
+
+def _per_joint(name: str, value) -> tuple[float, ...]:
+    lo, hi, _ = BOUNDS[name]
+    size = len(value) if isinstance(value, (tuple, list, np.ndarray)) else 3
+    if not 1 <= size <= MAX_JOINTS:
+        raise ValueError(f"DisturbanceConfig.{name} needs one value per joint (1 to {MAX_JOINTS}), got {value!r}")
+    return check_reals(f"DisturbanceConfig.{name}", value, size, lo, hi)
 
 
 def _pair(name: str, value) -> tuple[float, float]:
@@ -89,7 +99,7 @@ class DisturbanceConfig:
         friction_uncertainty: relative half-width of the independent uniform draws of each joint's Coulomb and
             viscous friction [-].
         joint_coulomb_friction: Coulomb friction of the true plant's joints beyond the nominal (seals and gears
-            that the design data leave out), per joint [N m].
+            that the design data leave out), one value per joint (all zeros: none, for any arm) [N m].
         joint_viscous_friction: the same for viscous friction [N m s/rad].
         payload_density: density of the drawn payloads (the initial one and the one picked up) [kg/m^3]: their
             volume mass / density makes them lighter in water; 0: no volume (a point mass, as in the paper).
@@ -120,8 +130,8 @@ class DisturbanceConfig:
     q_noise_std: float = 0.0
     qd_noise_std: float = 0.0
     friction_uncertainty: float = 0.0
-    joint_coulomb_friction: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    joint_viscous_friction: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    joint_coulomb_friction: tuple[float, ...] = (0.0, 0.0, 0.0)
+    joint_viscous_friction: tuple[float, ...] = (0.0, 0.0, 0.0)
     payload_density: float = 0.0
     lift_coefficient: float = 0.0
     strouhal_number: float = 0.2
@@ -138,9 +148,8 @@ class DisturbanceConfig:
                 checked = check_flag(name, value)
             elif f.name in PAIRS:
                 checked = _pair(f.name, value)
-            elif f.name in TRIPLES:
-                lo, hi, _ = BOUNDS[f.name]
-                checked = check_reals(name, value, 3, lo, hi)
+            elif f.name in PER_JOINT:
+                checked = _per_joint(f.name, value)
             else:
                 lo, hi, hi_open = BOUNDS[f.name]
                 checked = check_real(name, value, lo, hi, hi_open=hi_open, lo_open=f.name in OPEN_BELOW)
@@ -241,6 +250,15 @@ def plant_changes(params: ArmParams, config: DisturbanceConfig, u) -> dict[str, 
     return changes
 
 
+def check_joint_count(config: DisturbanceConfig, n: int, robot: str) -> None:
+    """ValueError unless the per-joint fields of ``config`` have n values (or are all zero: no extra friction)."""
+    for name in PER_JOINT:
+        value = getattr(config, name)
+        if len(value) != n and any(value):
+            raise ValueError(f"DisturbanceConfig.{name} has {len(value)} values, but {robot} has {n} joints: give "
+                             f"one per joint")
+
+
 def has_plant_friction(params: ArmParams, config: DisturbanceConfig) -> bool:
     """Whether the true plants of ``config`` around ``params`` have joint friction."""
     return params.has_friction or any(config.joint_coulomb_friction) or any(config.joint_viscous_friction)
@@ -252,6 +270,7 @@ def friction_changes(params: ArmParams, config: DisturbanceConfig, u) -> dict[st
     u = np.asarray(u, dtype=float)
     if u.shape != (FRICTION_DRAWS,):
         raise ValueError(f"friction_changes needs {FRICTION_DRAWS} uniforms, got shape {u.shape}")
+    check_joint_count(config, 3, "the paper's arm")
     d = config.friction_uncertainty
     coulomb = tuple((params.coulomb_friction[i] + config.joint_coulomb_friction[i]) * _scale(d, u[i])
                     for i in range(3))
@@ -284,6 +303,7 @@ def check_plant_range(params: ArmParams, config: DisturbanceConfig) -> None:
     The draws are monotone in their uniforms, so the two corners (all 0, all 1) and the largest payload after the
     event bound every plant; checked once when an env is made, so that no episode fails when it is drawn.
     """
+    check_joint_count(config, 3, "the paper's arm")
     corners = []
     for u in (0.0, 1.0 - 2.0 ** -53):
         changes = plant_changes(params, config, np.full(PLANT_DRAWS, u))
@@ -332,6 +352,13 @@ def draw_episode(params: ArmParams, config: DisturbanceConfig, dt: float, seed_s
     changes = plant_changes(params, config, counter_uniforms(keys["plant"], PLANT_DRAWS))
     if has_plant_friction(params, config):
         changes.update(friction_changes(params, config, counter_uniforms(keys["friction"], FRICTION_DRAWS)))
+    return draw_exogenous(config, dt, keys, changes)
+
+
+def draw_exogenous(config: DisturbanceConfig, dt: float, keys: StreamKeys, changes: dict) -> EpisodeDraw:
+    """The draws of an episode that do not depend on the robot: the payload event (from the true plant's
+    ``changes``, which hold its payload) and the mean current; :func:`draw_episode` and the arm env's draw
+    (:func:`uwmanip_gym.arm_episode.draw_arm_episode`) share it."""
     u_happens, u_time, u_mass = counter_uniforms(keys["payload"], 3)
     added = config.payload_change_mass[0] + (config.payload_change_mass[1] - config.payload_change_mass[0]) * u_mass
     if u_happens < config.payload_change_probability and added != 0.0:

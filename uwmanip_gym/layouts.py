@@ -17,6 +17,8 @@ in the kernel by name. The compiled kernels' cache follows this file (:mod:`uwma
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 __all__ = ["ARM_EPISODE", "ARM_EXO", "ARM_FLOW", "ARM_JOINT_FIELDS", "ARM_SETTINGS", "ARM_STATE", "ARM_STEP_RECORD",
@@ -79,6 +81,7 @@ CHAIN = _record([
     ("kl", f8),                             # rho * linear_damping: linear damping per length [kg/(m s)]
     ("coulomb", f8, _J),                    # Coulomb friction of the joints [N m]
     ("viscous", f8, _J),                    # viscous friction of the joints [N m s/rad]
+    ("armature", f8, _J),                   # reflected rotor inertia of each joint's drive, on M's diagonal [kg m^2]
     ("tip", f8, 3),                         # the tool point in the last link's frame [m]
 ])
 # the scratch of the chain kernel's algorithms (_chain.new_workspace): one record, passed by reference
@@ -285,6 +288,7 @@ INFO_VECTORS = tuple(n for n in STEP_RECORD.names if STEP_RECORD.fields[n][0].sh
 INFO_SCALARS = tuple(n for n in STEP_RECORD.names if STEP_RECORD.fields[n][0].shape == () and n != "reward")
 
 # ---- the observation (float32; ObsLayout reads it) -------------------------------------------------------------------
+@functools.cache
 def observation_record(n_joints: int, encoder_only: bool) -> np.dtype:
     """The observation of an arm of n_joints: measured q (and qd unless encoder_only), then the reference."""
     n = n_joints

@@ -2,39 +2,46 @@
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
 
-from uwmanip_gym.layouts import OBS_ENCODER, OBS_FULL, field_slice
-from uwmanip_gym.validation import check_flag
+from uwmanip_gym.layouts import MAX_CHAIN_JOINTS, field_slice, observation_record
+from uwmanip_gym.validation import check_flag, check_int
 
 __all__ = ["ObsLayout", "unpack_obs"]
 
-# encoder_only -> field -> slice of the float32 observation (from the layouts, computed once)
-_SLICES = {flag: {name: field_slice(dtype, name, 4) for name in dtype.names}
-           for flag, dtype in ((False, OBS_FULL), (True, OBS_ENCODER))}
+
+@functools.cache
+def _slices(n_joints: int, encoder_only: bool) -> dict[str, slice]:
+    """field -> slice of the float32 observation (from the layouts, computed once per layout)."""
+    dtype = observation_record(n_joints, encoder_only)
+    return {name: field_slice(dtype, name, 4) for name in dtype.names}
 
 
 @dataclass(frozen=True)
 class ObsLayout:
-    """Layout of the flat float32 observation (the record :data:`~uwmanip_gym.layouts.OBS_FULL`, or
-    :data:`~uwmanip_gym.layouts.OBS_ENCODER` when ``encoder_only``, that the kernel writes).
+    """Layout of the flat float32 observation of an arm of ``n_joints`` (3: the paper's, the record
+    :data:`~uwmanip_gym.layouts.OBS_FULL`, or :data:`~uwmanip_gym.layouts.OBS_ENCODER` when ``encoder_only``;
+    :func:`~uwmanip_gym.layouts.observation_record` for any count), as the kernels write it.
 
-    Fields, in order: ``q`` measured joint angles [rad], ``qd`` measured joint rates [rad/s] (absent when
+    Fields, in order, each of n_joints entries: ``q`` measured joint angles [rad], ``qd`` measured joint rates [rad/s] (absent when
     ``encoder_only``, the paper's assumption that only positions are measured), then the reference ``q_ref``
     [rad], ``qd_ref`` [rad/s] and ``qdd_ref`` [rad/s^2] at the same time.
     """
 
     encoder_only: bool = False
+    n_joints: int = 3
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "encoder_only", check_flag("encoder_only", self.encoder_only))
+        object.__setattr__(self, "n_joints", check_int("n_joints", self.n_joints, 1, MAX_CHAIN_JOINTS))
 
     @property
     def dtype(self) -> np.dtype:
         """The observation's record layout."""
-        return OBS_ENCODER if self.encoder_only else OBS_FULL
+        return observation_record(self.n_joints, self.encoder_only)
 
     @property
     def fields(self) -> tuple[str, ...]:
@@ -47,7 +54,7 @@ class ObsLayout:
     def slice(self, name: str) -> slice:
         """The slice of field ``name`` in the last axis of an observation."""
         try:
-            return _SLICES[self.encoder_only][name]
+            return _slices(self.n_joints, self.encoder_only)[name]
         except KeyError:
             raise KeyError(f"observation has no field {name!r}; fields are {self.fields}") from None
 
@@ -60,7 +67,7 @@ class ObsLayout:
         return {name: arr[..., self.slice(name)] for name in self.fields}
 
     def pack(self, **parts) -> np.ndarray:
-        """Build an observation from its fields (each shape (..., 3))."""
+        """Build an observation from its fields (each shape (..., n_joints))."""
         missing = set(self.fields) - set(parts)
         extra = set(parts) - set(self.fields)
         if missing or extra:

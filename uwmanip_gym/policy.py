@@ -34,7 +34,7 @@ def episode_starts(episode_start, n: int) -> np.ndarray:
 
 
 def require_finite(parts: dict[str, np.ndarray]) -> None:
-    """Raise ValueError if an unpacked observation (fields of shape (3,) or (N, 3)) holds NaN or inf.
+    """Raise ValueError if an unpacked observation (fields of shape (n,) or (N, n)) holds NaN or inf.
 
     Every policy refuses such an observation alike, rather than acting on it (a NaN torque, or a saturated one
     from an infinite error); the message names the fields and rows."""

@@ -28,7 +28,7 @@ import numpy as np
 from numba import njit
 
 __all__ = ["acos", "acos_array", "atan2", "atan2_array", "cos", "cos_array", "exp", "exp_array", "log", "log_array",
-           "power", "power_array", "sin", "sin_array", "sincos", "solve3", "tanh", "tanh_array"]
+           "power", "power_array", "sin", "sin_array", "sincos", "solve", "solve3", "tanh", "tanh_array"]
 
 # ---- constants, derived exactly from decimal digits (Fraction arithmetic: no rounding until the final float) ----
 _PI = Fraction(Decimal("3.14159265358979323846264338327950288419716939937510582097494459230781640628620899863"))
@@ -442,31 +442,37 @@ def power_array(x, y):
 
 
 @njit(cache=True)
-def solve3(a, b, out):
-    """x of a x = b for each row: a (n, 3, 3), b and out (n, 3); Gaussian elimination with partial pivoting in one
+def solve(a, b, out):
+    """x of a x = b for each row: a (N, n, n), b and out (N, n); Gaussian elimination with partial pivoting in one
     fixed order (LAPACK's result rounds by the CPU's kernel)."""
-    m = np.empty((3, 4))
+    n = a.shape[1]
+    m = np.empty((n, n + 1))
     for row in range(a.shape[0]):
-        for i in range(3):
-            for j in range(3):
+        for i in range(n):
+            for j in range(n):
                 m[i, j] = a[row, i, j]
-            m[i, 3] = b[row, i]
-        for col in range(3):
+            m[i, n] = b[row, i]
+        for col in range(n):
             piv = col
-            for i in range(col + 1, 3):
+            for i in range(col + 1, n):
                 if abs(m[i, col]) > abs(m[piv, col]):
                     piv = i
             if piv != col:
-                for j in range(4):
+                for j in range(n + 1):
                     m[col, j], m[piv, j] = m[piv, j], m[col, j]
-            for i in range(col + 1, 3):
+            for i in range(col + 1, n):
                 f = m[i, col] / m[col, col]
-                for j in range(col, 4):
+                for j in range(col, n + 1):
                     m[i, j] = m[i, j] - f * m[col, j]
-        for i in range(2, -1, -1):
-            s = m[i, 3]
-            for j in range(i + 1, 3):
-                s = s - m[i, j] * m[j, 3]
-            m[i, 3] = s / m[i, i]
-            out[row, i] = m[i, 3]
+        for i in range(n - 1, -1, -1):
+            s = m[i, n]
+            for j in range(i + 1, n):
+                s = s - m[i, j] * m[j, n]
+            m[i, n] = s / m[i, i]
+            out[row, i] = m[i, n]
     return out
+
+
+def solve3(a, b, out):
+    """:func:`solve` of 3 x 3 systems (its arithmetic, in its order)."""
+    return solve(a, b, out)

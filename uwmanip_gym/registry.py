@@ -22,8 +22,8 @@ from typing import Callable
 from uwmanip_gym.params import ArmParams
 from uwmanip_gym.tasks import PAPER_POSITIONING, PathTask, SetpointTask, paper_path
 
-__all__ = ["AGENT", "Claim", "Figure", "ROBOTS", "Robot", "TASKS", "TaskEntry", "by_name", "env_ids", "robot",
-           "short_name", "task", "task_names"]
+__all__ = ["AGENT", "Claim", "Figure", "ROBOTS", "Robot", "TASKS", "TaskEntry", "by_name", "env_ids", "n_joints",
+           "robot", "short_name", "task", "task_names"]
 
 AGENT = "{agent}"            # in a claim: each shipped agent of the task (by its display name)
 
@@ -35,7 +35,8 @@ class Robot:
     Attributes:
         name: the robot's key in :data:`ROBOTS` (lower case, hyphens).
         title: how documents and reports name it.
-        params: builds its nominal parameters (the env's ``params`` default).
+        params: builds its nominal parameters (the env's ``params`` default: ArmParams for the paper's arm, an
+            :class:`~uwmanip_gym.arms.ArmSpec` for an arm of :class:`~uwmanip_gym.envs.ArmEnv`).
         entry_point, vector_entry_point: the Gymnasium entry points of its single and native vector env.
         source: where its numbers come from.
     """
@@ -101,7 +102,7 @@ class TaskEntry:
         figures: what ``uwmanip compare`` draws for it.
         claims: what ``uwmanip compare`` checks on it (the paper's claims and the RL targets).
         tune: whether ``python -m baselines.tune`` scores its gains on this task (the tuning rule is defined on
-            the paper's two tasks; the frozen gains are its output on them).
+            a robot's two tasks; the frozen gains are its output on them, ``--robot`` for another robot's).
         compare: whether ``uwmanip compare`` runs it by default (``--tasks`` can name any task).
         hyperparams: the env id whose section of a hyperparameter file (agents/hyperparams/*.yml) training uses
             for this one when the file has none of its own (None: its own only).
@@ -136,9 +137,30 @@ def _paper_tracking(params: ArmParams, path: str) -> PathTask:
     return paper_path(path, d1=params.lengths[0])
 
 
+def _alpha5():
+    from uwmanip_gym.arms.alpha5 import alpha5
+
+    return alpha5()
+
+
+def _alpha5_positioning(spec, path: str):
+    from uwmanip_gym.arms.tasks import alpha5_positioning
+
+    return alpha5_positioning()
+
+
+def _alpha5_tracking(spec, path: str):
+    from uwmanip_gym.arms.tasks import alpha5_path
+
+    return alpha5_path()
+
+
 ROBOTS: dict[str, Robot] = {r.name: r for r in (
     Robot("paper-arm", "the 3-DOF arm of Venkatesan, Mohan & Kim (ICARCV 2014)", ArmParams,
           source="the paper's Table I; shared/PAPER-NOTES.md"),
+    Robot("alpha5", "the Reach Alpha 5 (Reach Robotics), four joints and closed jaws", _alpha5,
+          entry_point="uwmanip_gym.envs:ArmEnv", vector_entry_point="uwmanip_gym.envs:ArmVectorEnv",
+          source="Reach Robotics' datasheet and reach_robotics_sdk URDF; docs/arms.md section 6"),
 )}
 
 _T = "TSMC+DOB"
@@ -184,6 +206,19 @@ TASKS: tuple[TaskEntry, ...] = (
                   agents="smooth"),
         ),
         tune=True, kwargs={"task": "track"}),
+    TaskEntry(
+        "UWManip-Alpha5-Position-v0", "alpha5", "position", "setpoint",
+        "positioning of the Reach Alpha 5: a set-point move of its joints in 5 s (uwmanip_gym.arms.tasks)",
+        _alpha5_positioning, "a random start and goal within the joint ranges",
+        figures=(Figure("fig_alpha5_position_joint_errors.png", "plot_joint_errors"),),
+        tune=True, compare=False, kwargs={"task": "position", "robot": "alpha5"}),
+    TaskEntry(
+        "UWManip-Alpha5-Track-v0", "alpha5", "track", "path",
+        "tracking with the Reach Alpha 5: the jaws along an ellipse for 7 s within its 0.52 rad/s joint speeds",
+        _alpha5_tracking, "a random elliptic path in its workspace",
+        figures=(Figure("fig_alpha5_track_joint_errors.png", "plot_joint_errors"),
+                 Figure("fig_alpha5_track_tip_path.png", "plot_tip_paths", seeded=True)),
+        tune=True, compare=False, kwargs={"task": "track", "robot": "alpha5"}),
 )
 
 
@@ -238,6 +273,11 @@ def robot(name: str) -> Robot:
     if name not in ROBOTS:
         raise ValueError(f"unknown robot {name!r}; known: {sorted(ROBOTS)}")
     return ROBOTS[name]
+
+
+def n_joints(env_id: str) -> int:
+    """The joint count of an env id's robot (its action's size)."""
+    return getattr(ROBOTS[task(env_id).robot].params(), "n_joints", 3)     # ArmParams: the paper's 3 joints
 
 
 def short_name(env_id: str) -> str:

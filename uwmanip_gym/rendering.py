@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from uwmanip_gym.model import ArmModel
-from uwmanip_gym.tasks import PathTask, SetpointTask
 
-__all__ = ["ArmRenderer"]
+__all__ = ["ArmRenderer", "ChainRenderer"]
 
 
 class ArmRenderer:
@@ -48,22 +49,27 @@ class ArmRenderer:
         elbow = np.array([np.cos(q[0]) * L2 * np.cos(q[1]), np.sin(q[0]) * L2 * np.cos(q[1]), d1 + L2 * np.sin(q[1])])
         return np.array([[0.0, 0.0, 0.0], [0.0, 0.0, d1], elbow, self.model.fk(q)])
 
-    def draw(self, q: np.ndarray, trace: np.ndarray, task: SetpointTask | PathTask, t: float):
-        ax = self.ax
-        ax.cla()
+    def _limits(self) -> tuple[tuple[float, float], tuple[float, float], tuple[float, float]]:
         reach = self.model.params.reach
         d1 = self.model.params.lengths[0]
-        ax.set_xlim(-reach, reach)
-        ax.set_ylim(-reach, reach)
-        ax.set_zlim(0.0, d1 + reach)
-        ax.set_xlabel("x [m]")
-        ax.set_ylabel("y [m]")
-        ax.set_zlabel("z [m]")
-        pts = self._joints(np.asarray(q))
+        return (-reach, reach), (-reach, reach), (0.0, d1 + reach)
+
+    def _draw_arm(self, q: np.ndarray) -> None:
+        ax = self.ax
+        pts = self._joints(q)
         ax.plot(pts[:2, 0], pts[:2, 1], pts[:2, 2], color="0.4", lw=8, solid_capstyle="round", zorder=1)
         ax.plot(pts[1:, 0], pts[1:, 1], pts[1:, 2], color="tab:blue", lw=5, marker="o", solid_capstyle="round",
                 zorder=1)
-        if isinstance(task, PathTask):
+
+    def draw(self, q: np.ndarray, trace: np.ndarray, task, t: float):
+        """The frame at time t: the arm at q, the tip's trace so far and the task's path or goal."""
+        ax = self.ax
+        ax.cla()
+        self._draw_arm(np.asarray(q))
+        for name, lim in zip("xyz", self._limits()):
+            getattr(ax, f"set_{name}lim")(*lim)
+            getattr(ax, f"set_{name}label")(f"{name} [m]")
+        if hasattr(task, "position"):                  # a path
             ref = task.position(np.linspace(0.0, task.duration, 200))
             ax.plot(ref[:, 0], ref[:, 1], ref[:, 2], "k--", lw=1.0, label="reference", zorder=2)
         else:
@@ -82,3 +88,25 @@ class ArmRenderer:
     def close(self) -> None:
         if self._plt is not None:
             self._plt.close(self.fig)
+
+
+class ChainRenderer(ArmRenderer):
+    """The renderer of any arm (a :class:`~uwmanip_gym.arms.SerialArmModel`): its hull cylinders, joint axes and tip
+    (:func:`uwmanip_gym.arms.drawing.draw_arm`) in fixed axes around its workspace."""
+
+    def __init__(self, model, human: bool = False, fps: int = 25, size: tuple[int, int] = (480, 480)):
+        super().__init__(model, human=human, fps=fps, size=size)
+        spec = model.spec
+        reach = sum(math.hypot(*j.origin_xyz) for j in spec.joints) + math.hypot(*spec.tip)
+        self._half = 0.8 * reach
+        self._base = np.asarray(spec.joints[0].origin_xyz, dtype=float)
+
+    def _limits(self):
+        b, h = self._base, self._half
+        return (b[0] - h, b[0] + h), (b[1] - h, b[1] + h), (b[2] - h, b[2] + h)
+
+    def _draw_arm(self, q: np.ndarray) -> None:
+        from uwmanip_gym.arms.drawing import draw_arm
+
+        draw_arm(self.model.spec, q, ax=self.ax)
+        self.ax.set_box_aspect((1.0, 1.0, 1.0))

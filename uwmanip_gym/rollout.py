@@ -63,7 +63,7 @@ def run_episode(env: gym.Env, policy, seed: int) -> dict[str, np.ndarray]:
         action, state = policy.predict(obs, state=state, episode_start=start, deterministic=True)
         start = np.zeros(1, dtype=bool)
         if has_estimate:
-            estimates.append(np.asarray(policy.disturbance_estimate).reshape(3))
+            estimates.append(np.asarray(policy.disturbance_estimate).reshape(-1))
         if has_solver:
             failures.append(bool(np.asarray(policy.last_failed).reshape(-1)[0]))
         obs, reward, terminated, truncated, info = env.step(action)
@@ -118,11 +118,13 @@ def run_batch(venv, policy, seeds: list[int], on_step=None) -> list[dict[str, np
         if start.any():
             start = np.zeros(n, dtype=bool)
             action = np.asarray(action)
-            if action.shape != (n, 3):
-                raise ValueError(f"a batched policy must return actions of shape ({n}, 3) for {n} observations, "
-                                 f"got {action.shape}; set `batched = False` on it to run it episode by episode")
+            joints = venv.single_action_space.shape[0]
+            if action.shape != (n, joints):
+                raise ValueError(f"a batched policy must return actions of shape ({n}, {joints}) for {n} "
+                                 f"observations, got {action.shape}; set `batched = False` on it to run it episode "
+                                 f"by episode")
         if has_estimate:
-            estimates.append(np.asarray(policy.disturbance_estimate).reshape(n, 3))
+            estimates.append(np.asarray(policy.disturbance_estimate).reshape(n, -1))
         if has_solver:
             failures.append(np.asarray(policy.last_failed, dtype=bool).reshape(n).copy())
         obs, reward, terminated, truncated, info = venv.step(action)

@@ -37,7 +37,8 @@ def summary(spec: ArmSpec) -> dict:
     g, rho = spec.fluid.gravity, spec.fluid.density
     return {"joints": spec.n_joints, "reach_m": reach(spec), "mass_kg": mass, "volume_l": volume * 1e3,
             "weight_in_water_n": (mass - rho * volume) * g, "torque_limits_nm": spec.torque_limits,
-            "speed_limits_rad_s": spec.speed_limits, "coulomb_nm": tuple(j.coulomb_friction for j in spec.joints)}
+            "speed_limits_rad_s": spec.speed_limits, "coulomb_nm": tuple(j.coulomb_friction for j in spec.joints),
+            "armature_kg_m2": tuple(j.armature for j in spec.joints)}
 
 
 def _fmt(values) -> str:
@@ -47,14 +48,14 @@ def _fmt(values) -> str:
 def table() -> str:
     """The Markdown table of every arm in :data:`ARMS`."""
     rows = ["| arm | function | joints | tip reach from the base [m] | moving mass [kg] | volume [L] | weight in water [N] | "
-            "torque limits [N m] | speed limits [rad/s] | Coulomb friction [N m] |",
-            "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+            "torque limits [N m] | speed limits [rad/s] | Coulomb friction [N m] | drive inertia [kg m^2] |",
+            "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for name, build in ARMS.items():
         spec = build()
         s = summary(spec)
         rows.append(f"| {spec.name} | `{build.__name__}()` | {s['joints']} | {s['reach_m']:.3f} | {s['mass_kg']:.3f} | "
                     f"{s['volume_l']:.3f} | {s['weight_in_water_n']:.2f} | {_fmt(s['torque_limits_nm'])} | "
-                    f"{_fmt(s['speed_limits_rad_s'])} | {_fmt(s['coulomb_nm'])} |")
+                    f"{_fmt(s['speed_limits_rad_s'])} | {_fmt(s['coulomb_nm'])} | {_fmt(s['armature_kg_m2'])} |")
     return "\n".join(rows)
 
 

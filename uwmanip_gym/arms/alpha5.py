@@ -14,6 +14,9 @@ Numbers, by source (details, units and commits in docs/arms.md):
   centre of buoyancy of each link (Table 3) and the actuator data (Table 4).
 - [SDK] Reach Robotics' own URDF of the arm (reach_robotics_sdk, ROS2/reach_alpha_description): joint position
   ranges, torque limits, and the collision cylinders that give the hull.
+- [PR] the "dory_alpha" dynamics profile of a real Alpha 5 in Edward Morgan's UVMS simulator
+  (edxmorgan/uvms-simlab, resource/dynamics_profiles/dory_alpha.json): the joints' effective inertia, from which
+  the drives' reflected rotor inertia follows, and a viscous friction reading.
 - [IM] Reach Alpha Integration Manual joint speeds (30 deg/s for E, D, C; 50 deg/s for B), as quoted by the
   maintainer of the Alpha 5 ROS 2 driver (Robotic-Decision-Making-Lab/alpha, issue 44).
 
@@ -88,6 +91,14 @@ LINK_TABLE = (
 INPUT_FRICTION = (3.752 * MM, 3.752 * MM, 3.752 * MM, 0.469 * MM)
 GEAR_RATIO = (1754.4, 1754.4, 1754.4, 340.4)
 
+# ---- [PR] the "dory_alpha" dynamics profile of edxmorgan/uvms-simlab: a real Alpha 5's joint-level dynamics ---------
+# Each link's inertia about its joint's axis there (the axis is y, z, y, y of that profile's DH link frames: its
+# link_inertias (xx, yy, zz, ...) entries 1, 2 + 6, 1 + 12, 1 + 18) [kg m^2]; the drives' rotors reflected through
+# the gearboxes dominate them (the datasheet's link alone: < 0.01 kg m^2 about its axis)
+PROFILE_JOINT_INERTIA = (0.710109586, 0.104292121, 0.122363853, 0.025654846)
+PROFILE_VISCOUS_FRICTION = (2.39569756, 2.23596482, 0.819671021, 0.357249665)     # [N m s/rad]; its Coulomb: 0
+FRICTION_READINGS = ("datasheet", "profile", "none")
+
 # ---- [SDK] joint ranges [rad] and torque limits [N m]; [IM] speeds [rad/s] ----------------------------------------
 JOINT_NAMES = ("axis_e", "axis_d", "axis_c", "axis_b")
 POSITION_LIMITS = ((0.0, 6.3), (0.0, 3.8), (0.0, 3.5), (0.0, 6.2))
@@ -153,16 +164,36 @@ def _hull(coeffs: dict) -> tuple[tuple[Cylinder, ...], ...]:
     return turret, upper, elbow, wrist
 
 
-def alpha5(payload_mass: float = 0.0, payload_volume: float = 0.0, *, friction: bool = True,
-           inverted: bool = False, fluid: Fluid | None = None) -> ArmSpec:
+def drive_armature() -> tuple[float, ...]:
+    """Each joint's reflected rotor inertia [kg m^2]: the profile's inertia of the link about its joint axis [PR]
+    less the datasheet link's own (its inertia about the axis through the joint origin, from Table 2)."""
+    out = []
+    for (name, mass, com, inertia, _, _), total in zip(LINK_TABLE, PROFILE_JOINT_INERTIA):
+        c = np.array(com) * MM
+        ixx, iyy, izz, ixy, ixz, iyz = _urdf_inertia(*inertia)
+        about_com = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+        z = np.array([0.0, 0.0, 1.0])                               # every joint turns about its link's z
+        own = z @ (about_com + mass * (c @ c * np.eye(3) - np.outer(c, c))) @ z
+        if own > total:
+            raise ValueError(f"{name}: the datasheet's inertia about the joint axis exceeds the profile's")
+        out.append(float(total - own))
+    return tuple(out)
+
+
+def alpha5(payload_mass: float = 0.0, payload_volume: float = 0.0, *, friction: bool | str = True,
+           drives: bool = True, inverted: bool = False, fluid: Fluid | None = None) -> ArmSpec:
     """The Reach Alpha 5 (joints E, D, C, B; closed standard jaws) as a spec.
 
     Args:
         payload_mass: a point mass held at the jaws' centre [kg] (the datasheet's lift capacity is 2 kg at full
             reach, docs/arms.md).
         payload_volume: its displaced volume [m^3] (buoyancy at the tip).
-        friction: the joints' Coulomb friction from the datasheet's actuator friction (F Gr: 6.58 N m on E, D, C,
-            0.16 N m on B); False: frictionless joints.
+        friction: the joints' friction: "datasheet" (or True): Coulomb friction from the datasheet's actuator
+            friction (F Gr: 6.58 N m on E, D, C, 0.16 N m on B); "profile": the viscous friction of the
+            "dory_alpha" dynamics profile (2.40, 2.24, 0.82, 0.36 N m s/rad, no Coulomb friction); "none" (or
+            False): frictionless joints.
+        drives: give each joint its drive's reflected rotor inertia (:func:`drive_armature`: 0.710, 0.101,
+            0.122, 0.0256 kg m^2 on E, D, C, B); False: the bare links (a direct-drive arm, far lighter).
         inverted: hang the arm from its base (a vehicle's underside): base z axis, axis E, pointing down.
         fluid: the water (default :class:`Fluid`: seawater, 1025 kg/m^3).
     """
@@ -175,13 +206,22 @@ def alpha5(payload_mass: float = 0.0, payload_volume: float = 0.0, *, friction: 
     origins = [((0.0, 0.0, 0.0), mount @ _rz(THETA_OFFSETS[0]))]
     for (d, a, alpha), offset in zip(DH_ROWS, THETA_OFFSETS[1:]):
         origins.append(((a, 0.0, d), _rx(alpha) @ _rz(offset)))
+    reading = {True: "datasheet", False: "none"}.get(friction, friction) if isinstance(friction, (bool, str)) \
+        else None
+    if reading not in FRICTION_READINGS:
+        raise ValueError(f"friction must be one of {list(FRICTION_READINGS)} (or True / False), got {friction!r}")
+    if not isinstance(drives, bool):
+        raise TypeError(f"drives must be a bool, got {drives!r}")
+    coulomb = [f * gr if reading == "datasheet" else 0.0 for f, gr in zip(INPUT_FRICTION, GEAR_RATIO)]
+    viscous = PROFILE_VISCOUS_FRICTION if reading == "profile" else (0.0,) * 4
+    armature = drive_armature() if drives else (0.0,) * 4
     joints = tuple(
         Joint(name, xyz, _rpy(R), (0.0, 0.0, 1.0), lower, upper, velocity=speed, effort=effort,
-              coulomb_friction=f * gr if friction else 0.0)
-        for name, (xyz, R), (lower, upper), speed, effort, f, gr in zip(
-            JOINT_NAMES, origins, POSITION_LIMITS, SPEED_LIMITS, TORQUE_LIMITS, INPUT_FRICTION, GEAR_RATIO))
+              coulomb_friction=fc, viscous_friction=fv, armature=arm)
+        for name, (xyz, R), (lower, upper), speed, effort, fc, fv, arm in zip(
+            JOINT_NAMES, origins, POSITION_LIMITS, SPEED_LIMITS, TORQUE_LIMITS, coulomb, viscous, armature))
     return ArmSpec("reach_alpha5", joints, links, tip=(0.0, 0.0, D3), payload_mass=payload_mass,
                    payload_volume=payload_volume, fluid=Fluid() if fluid is None else fluid,
                    source="Reach Robotics: Reach Alpha MKII Kinematic and Dynamic Properties v7 (2022), Tables 1-4; "
-                          "reach_robotics_sdk URDF (limits, hull); Reach Alpha Integration Manual speeds "
-                          "(docs/arms.md)")
+                          "reach_robotics_sdk URDF (limits, hull); Reach Alpha Integration Manual speeds; the drives' "
+                          "inertia from the dory_alpha profile of edxmorgan/uvms-simlab (docs/arms.md)")

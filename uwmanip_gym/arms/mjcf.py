@@ -305,7 +305,7 @@ def to_mjcf(spec: ArmSpec, *, fluid: bool = True, timestep: float = 0.0025, inte
                       limited="true" if limited else "false",
                       range=_nums((_limit(joint.lower), _limit(joint.upper))) if limited else "0 0",
                       damping=_num(joint.viscous_friction), frictionloss=_num(joint.coulomb_friction),
-                      armature="0", actuatorfrclimited="true", actuatorfrcrange=_nums((-joint.effort, joint.effort)))
+                      armature=_num(joint.armature), actuatorfrclimited="true", actuatorfrcrange=_nums((-joint.effort, joint.effort)))
         mass, com, inertia, volume, cob = _inertial(spec, i)
         _check_moving_body(link.name, mass, inertia)
         ET.SubElement(body, "inertial", pos=_nums(com), mass=_num(mass),

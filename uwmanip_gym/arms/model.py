@@ -99,6 +99,7 @@ def chain_coefficients(spec: ArmSpec) -> np.ndarray:
         c["axis"][i] = joint.axis
         c["coulomb"][i] = joint.coulomb_friction
         c["viscous"][i] = joint.viscous_friction
+        c["armature"][i] = joint.armature
         total = spatial_inertia(link.mass, link.com, link.inertia_tensor)
         mass, com = link.mass, list(link.com)
         volume, cob = link.displaced_volume, list(link.buoyancy_centroid)

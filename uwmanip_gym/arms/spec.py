@@ -201,6 +201,8 @@ class Joint:
         coulomb_friction: Coulomb (dry) friction torque of the bearings and seals [N m]; a joint at rest sticks
             while the torque on it stays below it (docs/model.md, 12.1).
         viscous_friction: viscous friction coefficient [N m s/rad].
+        armature: the inertia of the joint's drive as seen at the joint, the rotor's inertia times the gear ratio
+            squared (MuJoCo's ``armature``, Pinocchio's rotor inertia x ratio^2); added to M's diagonal [kg m^2].
     """
 
     name: str
@@ -213,6 +215,7 @@ class Joint:
     effort: float = 10.0
     coulomb_friction: float = 0.0
     viscous_friction: float = 0.0
+    armature: float = 0.0
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -233,6 +236,7 @@ class Joint:
         set_(self, "effort", check_real(f"{who} effort", self.effort, 0.0, 1e5, lo_open=True))
         set_(self, "coulomb_friction", check_real(f"{who} coulomb_friction", self.coulomb_friction, 0.0, 1e4))
         set_(self, "viscous_friction", check_real(f"{who} viscous_friction", self.viscous_friction, 0.0, 1e4))
+        set_(self, "armature", check_real(f"{who} armature", self.armature, 0.0, 1e4))
 
 
 @dataclass(frozen=True)

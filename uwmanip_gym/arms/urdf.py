@@ -32,7 +32,8 @@ children it knows, by name; Pinocchio reads the file as any other):
   spin_friction/>`` inside each cylinder's ``<collision>`` (``axis``: the exact axis, which the rpy gives only to
   rounding; it must agree with the rpy to 1e-6 rad);
 - ``<uwmanip:buoyancy [volume] [centroid]/>`` inside a ``<link>`` whose volume or centroid is given;
-- ``<uwmanip:payload mass volume/>`` inside the tool link (its mass must equal the tool link's inertial mass).
+- ``<uwmanip:payload mass volume/>`` inside the tool link (its mass must equal the tool link's inertial mass);
+- ``<uwmanip:drive armature/>`` inside a ``<joint>`` whose drive has a reflected rotor inertia (URDF has no tag).
 
 Every attribute of an extension element is optional on reading: a missing one takes :func:`from_urdf`'s default
 (its override if given, else the default of Cylinder, Fluid or ArmSpec). A file without any extension is a plain
@@ -76,7 +77,7 @@ _AXIS_TOLERANCE = 1e-6                       # [rad] between <uwmanip:hydro axis
 
 _COEFFICIENTS = ("added_mass_coefficient", "drag_coefficient", "drag_factor", "skin_friction_coefficient",
                  "spin_friction")
-_JOINT_OVERRIDES = ("lower", "upper", "velocity", "effort", "coulomb_friction", "viscous_friction")
+_JOINT_OVERRIDES = ("lower", "upper", "velocity", "effort", "coulomb_friction", "viscous_friction", "armature")
 _SPEC_OVERRIDES = ("name", "source", "fluid", "payload_mass", "payload_volume")
 _LINK_OVERRIDES = ("radii", "hulls")
 OVERRIDES = _SPEC_OVERRIDES + _JOINT_OVERRIDES + _COEFFICIENTS + _LINK_OVERRIDES   # what from_urdf(**) takes
@@ -173,6 +174,8 @@ def _write_joint(robot: ET.Element, joint: Joint, parent: str, child: str) -> No
     limit.set("effort", _num(joint.effort))
     limit.set("velocity", _num(joint.velocity))
     ET.SubElement(el, "dynamics", damping=_num(joint.viscous_friction), friction=_num(joint.coulomb_friction))
+    if joint.armature:
+        ET.SubElement(el, _ext("drive"), armature=_num(joint.armature))
 
 
 def to_urdf(spec: ArmSpec) -> str:
@@ -607,7 +610,7 @@ def from_urdf(path_or_xml, *, base: str | None = None, tip_link: str | None = No
         fluid: a :class:`~uwmanip_gym.arms.spec.Fluid` (default: <uwmanip:fluid>, or ``Fluid()``: sea water).
         payload_mass, payload_volume: of the payload at the tip (default: the tip link's <uwmanip:payload>, else 0;
             the payload's inertial on that link is then the payload, not part of the last link).
-        lower, upper, velocity, effort, coulomb_friction, viscous_friction: Joint fields, each a scalar (every
+        lower, upper, velocity, effort, coulomb_friction, viscous_friction, armature: Joint fields, each a scalar (every
             joint), a sequence (one per joint of the chain) or a mapping {joint name: value} (those joints);
             they replace the URDF's <limit> and <dynamics> values (a URDF with ``effort="0"`` needs effort=).
         added_mass_coefficient, drag_coefficient, drag_factor, skin_friction_coefficient, spin_friction: the
@@ -748,6 +751,9 @@ def _read_joint(where: str, body: _Body, overrides: dict) -> Joint:
     if dynamics is not None:
         values["coulomb_friction"] = _float_attr(dynamics, "friction", f"the <dynamics> of {who}", 0.0)
         values["viscous_friction"] = _float_attr(dynamics, "damping", f"the <dynamics> of {who}", 0.0)
+    drive = jel.find(_ext("drive"))
+    if drive is not None:
+        values["armature"] = _float_attr(drive, "armature", f"the uwmanip:drive of {who}", 0.0)
     values.update(overrides)
     missing = [n for n in ("lower", "upper", "effort", "velocity") if n not in values]
     if missing:

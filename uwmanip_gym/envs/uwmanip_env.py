@@ -13,11 +13,12 @@ from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 
 from uwmanip_gym import _env_kernel as E
+
 from uwmanip_gym import registry
 from uwmanip_gym.disturbances import BOUNDS as DISTURBANCE_BOUNDS
 from uwmanip_gym.disturbances import DisturbanceConfig, check_plant_range, resolve_disturbance
 from uwmanip_gym.episode import Episode, episode_spec, new_episode
-from uwmanip_gym.layouts import INFO_SCALARS, INFO_VECTORS, STEP_RECORD, field_slice, words
+from uwmanip_gym.layouts import EPISODE, STEP_RECORD, field_slice, words
 from uwmanip_gym.model import ArmModel
 from uwmanip_gym.observation import ObsLayout
 from uwmanip_gym.params import ArmParams
@@ -120,6 +121,20 @@ class UWManipEnv(gym.Env):
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 25}
+    n_joints = 3
+    # what the arm env (uwmanip_gym.envs.ArmEnv) replaces: the compiled step, the step record, the episode draw
+    _kernel = E
+    _record_words = None            # set below the class (the module's record layout)
+    _ee_slice = None
+    _reward_index = None
+    _record_to_info = None
+
+    _episode_dtype = EPISODE
+    _record_dtype = STEP_RECORD
+
+    def _new_episode(self, seq: np.random.SeedSequence, buffer: np.ndarray | None = None):
+        """Draw the episode of ``seq`` (into ``buffer``, a row of the vector env's, when given)."""
+        return new_episode(self.episode_spec, seq, buffer)
 
     def __init__(self, task: str | SetpointTask | PathTask = "track", *, params: ArmParams | None = None,
                  disturbance: str | DisturbanceConfig = "paper", dt: float = 0.01, substeps: int = 2,
@@ -156,6 +171,10 @@ class UWManipEnv(gym.Env):
         self.episode_spec = episode_spec(params, self.nominal_model, self.disturbance, self.task, dt=self.dt,
                                          substeps=self.substeps, randomize=self.randomize, encoder_only=encoder_only,
                                          reward_weights=weights, max_joint_speed=max_joint_speed)
+        self._init_episode_state()
+
+    def _init_episode_state(self) -> None:
+        """No episode yet; the renderer and the tip's trace (both envs)."""
         self._episode: Episode | None = None
         self._running = False             # an episode is under way (reset done, not yet terminated or truncated)
         self._steps = 0
@@ -190,16 +209,17 @@ class UWManipEnv(gym.Env):
             seq = np.random.SeedSequence(seed)
         else:
             seq = np.random.SeedSequence(int(self.np_random.integers(0, 2 ** 63)))
-        self._episode = new_episode(self.episode_spec, seq)
-        rec = np.empty(RECORD_WORDS)
+        self._episode = self._new_episode(seq)
+        rec = np.empty(self._record_words)
         obs = np.empty(self.obs_layout.size, dtype=np.float32)
-        E.reset_one(self._episode.buffer, rec, obs)
+        if self._kernel.reset_one(self._episode.buffer, rec, obs) == E.STATUS_BAD_REFERENCE:
+            raise RuntimeError(f"the task's reference could not be solved at t = 0: {self._episode.task}")
         self._running = True
         self._steps = 0
-        self._tip = rec[_EE_POS].copy()
+        self._tip = rec[self._ee_slice].copy()
         self._trace.clear()
         self._trace.append(self._tip)
-        info = record_to_info(rec, False)
+        info = self._record_to_info(rec, False)
         if self.render_mode == "human":
             self.render()
         return obs, info
@@ -209,25 +229,28 @@ class UWManipEnv(gym.Env):
             raise ResetNeeded("call reset() before step()" if self._episode is None else
                               "call reset() before step() after the episode ended (terminated or truncated)")
         a = action if type(action) is np.ndarray else np.asarray(action)
-        if a.shape != (3,) or a.dtype not in FLOAT_DTYPES:
-            a = _checked_action(a)
-        rec = np.empty(RECORD_WORDS)
+        if a.shape != self.action_space.shape or a.dtype not in FLOAT_DTYPES:
+            a = _checked_action(a, self.action_space.shape)
+        rec = np.empty(self._record_words)
         obs = np.empty(self._obs_size, dtype=np.float32)
-        status = E.step_one(self._episode.buffer, a, rec, obs)
+        status = self._kernel.step_one(self._episode.buffer, a, rec, obs)
         if status == E.STATUS_BAD_ACTION:
             raise ValueError(f"action contains NaN or inf: {a}")
+        if status == E.STATUS_BAD_REFERENCE:
+            raise RuntimeError(f"the task's reference could not be solved at step {self._steps + 1}: "
+                               f"{self._episode.task}")
         diverged = status == E.STATUS_DIVERGED
         self._steps += 1
         truncated = self._steps >= self.max_episode_steps
         if diverged or truncated:
             self._running = False
         if self.render_mode is not None:
-            self._tip = rec[_EE_POS].copy()
+            self._tip = rec[self._ee_slice].copy()
             if self._steps % self._trace_stride == 0:
                 self._trace.append(self._tip)
             if self.render_mode == "human":
                 self.render()
-        return obs, float(rec[_REWARD]), diverged, truncated, record_to_info(rec, diverged)
+        return obs, float(rec[self._reward_index]), diverged, truncated, self._record_to_info(rec, diverged)
 
     # ---- models -----------------------------------------------------------------------------------------------
     @property
@@ -250,18 +273,20 @@ class UWManipEnv(gym.Env):
             return None
         if self._episode is None:
             raise RuntimeError("call reset() before render()")
-        from uwmanip_gym.rendering import ArmRenderer     # matplotlib is imported only when rendering
-
         if self._renderer is None:
-            self._renderer = ArmRenderer(self.nominal_model, human=self.render_mode == "human",
-                                         fps=self.metadata["render_fps"])
+            self._renderer = self._new_renderer()
         state = self._episode.record["state"]
-        q = state["x"][:3]
+        q = state["x"][:self.n_joints]
         t = state["k"] * self.dt
         trace = list(self._trace)
         if trace[-1] is not self._tip:                  # thinned: end the trace at the tip
             trace.append(self._tip)
         return self._renderer.draw(q, np.array(trace), self._episode.task, t)
+
+    def _new_renderer(self):
+        from uwmanip_gym.rendering import ArmRenderer     # matplotlib is imported only when rendering
+
+        return ArmRenderer(self.nominal_model, human=self.render_mode == "human", fps=self.metadata["render_fps"])
 
     def close(self):
         if self._renderer is not None:
@@ -278,10 +303,10 @@ def _set_spec(env, value) -> None:
     env._spec = value
 
 
-def _checked_action(a: np.ndarray) -> np.ndarray:
+def _checked_action(a: np.ndarray, shape: tuple[int, ...] = (3,)) -> np.ndarray:
     """The slow path of step(): a clear error for a wrong shape or type, else a float64 copy."""
-    if a.shape != (3,):
-        raise ValueError(f"action must have shape (3,) (one normalised torque per joint), got {a.shape}")
+    if a.shape != shape:
+        raise ValueError(f"action must have shape {shape} (one normalised torque per joint), got {a.shape}")
     if a.dtype.kind not in "biuf":
         raise ValueError(f"action must be numeric, got dtype {a.dtype}")
     return a.astype(np.float64)
@@ -302,24 +327,46 @@ _EE_POS = field_slice(STEP_RECORD, "ee_pos")
 _REWARD = field_slice(STEP_RECORD, "reward").start
 
 
-def _compile_record_to_info():
-    """record_to_info, written out from the STEP_RECORD layout: one dict literal of views and floats (the fastest
+def info_columns(record: np.dtype, n_joints: int) -> tuple[list[tuple[str, slice]], list[tuple[str, int]]]:
+    """Where each info key is in a flat step-record buffer: the vectors (the first n_joints entries of a per-joint
+    field, all 3 of a position or velocity) as slices, then the scalars (every shape-() field but "reward") as
+    indices; in the record's field order."""
+    vectors, scalars = [], []
+    for name in record.names:
+        shape = record.fields[name][0].shape
+        where = field_slice(record, name)
+        if shape == ():
+            if name != "reward":
+                scalars.append((name, where.start))
+        elif name in ("ee_pos", "ee_ref", "current"):
+            vectors.append((name, where))
+        else:
+            vectors.append((name, slice(where.start, where.start + n_joints)))
+    return vectors, scalars
+
+
+def compile_record_to_info(record: np.dtype = STEP_RECORD, n_joints: int = 3):
+    """record_to_info, written out from a step record's layout: one dict literal of views and floats (the fastest
     form; it is in every step). Its source is kept as ``record_to_info.source``."""
-    first = min(field_slice(STEP_RECORD, n).start for n in INFO_SCALARS)
-    last = max(field_slice(STEP_RECORD, n).stop for n in INFO_SCALARS)
-    items = [f"{n!r}: rec[{field_slice(STEP_RECORD, n).start}:{field_slice(STEP_RECORD, n).stop}]"
-             for n in INFO_VECTORS]
-    items += [f"{n!r}: s[{field_slice(STEP_RECORD, n).start - first}]" for n in INFO_SCALARS]
+    vectors, scalars = info_columns(record, n_joints)
+    first = min(i for _, i in scalars)
+    last = max(i for _, i in scalars) + 1
+    items = [f"{n!r}: rec[{w.start}:{w.stop}]" for n, w in vectors]
+    items += [f"{n!r}: s[{i - first}]" for n, i in scalars]
     source = (f"def record_to_info(rec, diverged):\n"
               f"    s = rec[{first}:{last}].tolist()\n"
               f"    return {{{', '.join(items)}, 'diverged': diverged}}\n")
     namespace: dict[str, Any] = {}
     exec(compile(source, "<uwmanip_gym record_to_info>", "exec"), namespace)
     fn = namespace["record_to_info"]
-    fn.__doc__ = ("The info dict of a STEP_RECORD buffer: views into rec (fresh every step) for the vectors, floats "
+    fn.__doc__ = ("The info dict of a step-record buffer: views into rec (fresh every step) for the vectors, floats "
                   "for the scalars, and ``diverged``.")
     fn.source = source
     return fn
 
 
-record_to_info = _compile_record_to_info()
+record_to_info = compile_record_to_info()
+UWManipEnv._record_words = RECORD_WORDS
+UWManipEnv._ee_slice = _EE_POS
+UWManipEnv._reward_index = _REWARD
+UWManipEnv._record_to_info = staticmethod(record_to_info)

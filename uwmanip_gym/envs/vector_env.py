@@ -15,20 +15,16 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from uwmanip_gym import _env_kernel as E
-from uwmanip_gym.envs.uwmanip_env import MAX_EPISODE_STEPS, RECORD_WORDS, UWManipEnv
-from uwmanip_gym.episode import new_episode
-from uwmanip_gym.layouts import EPISODE, INFO_SCALARS, INFO_VECTORS, STEP_RECORD, field_slice, new_buffer
+from uwmanip_gym.envs.uwmanip_env import MAX_EPISODE_STEPS, UWManipEnv, info_columns
+from uwmanip_gym.layouts import new_buffer
 from uwmanip_gym.validation import check_int, check_no_options, check_seed
 
-__all__ = ["UWManipVectorEnv"]
+__all__ = ["ArmVectorEnv", "UWManipVectorEnv"]
 
 PARALLEL_MIN_ENVS = 32      # below this many sub-envs one thread is faster (measured: benchmarks/bench_speed.py)
 MAX_NUM_ENVS = 2 ** 20      # about 2.8 GB of per-env episodes, step records and observations
 SEED_SEQUENCES = (list, tuple, range, np.ndarray)
 AUTORESET_MODES = {"next_step": AutoresetMode.NEXT_STEP, "same_step": AutoresetMode.SAME_STEP}
-_INFO_COLUMNS = tuple((name, field_slice(STEP_RECORD, name)) for name in INFO_VECTORS) + tuple(
-    (name, field_slice(STEP_RECORD, name).start) for name in INFO_SCALARS)
-_REWARD = field_slice(STEP_RECORD, "reward").start
 
 
 class UWManipVectorEnv(VectorEnv):
@@ -63,7 +59,8 @@ class UWManipVectorEnv(VectorEnv):
                             f"{autoreset_mode!r} ({type(autoreset_mode).__name__})")
         if autoreset_mode not in AUTORESET_MODES.values():
             raise ValueError(f"autoreset_mode {autoreset_mode} is not supported")
-        self._proto = UWManipEnv(**env_kwargs)         # validates the kwargs; its episode_spec is shared
+        self._proto = self._env_class(**env_kwargs)    # validates the kwargs; its episode_spec is shared
+        proto = self._proto
         task_steps = self._proto.max_episode_steps
         if max_episode_steps is not None:
             max_episode_steps = check_int("max_episode_steps", max_episode_steps, 1, MAX_EPISODE_STEPS)
@@ -88,14 +85,20 @@ class UWManipVectorEnv(VectorEnv):
 
         self.episode_spec = self._proto.episode_spec
         n = self.num_envs
-        self._episodes = new_buffer(EPISODE, n)         # one EPISODE buffer per row
-        self._steps_taken = self._episodes.view(EPISODE)[:, 0]["state"]["k"]     # a view: the step index of each
+        self._kernel = proto._kernel
+        self._record_words = proto._record_words
+        self._reward_index = proto._reward_index
+        vectors, scalars = info_columns(proto._record_dtype, proto.n_joints)
+        self._info_columns = tuple(vectors) + tuple(scalars)
+        self._episodes = new_buffer(proto._episode_dtype, n)     # one episode buffer per row
+        self._steps_taken = self._episodes.view(proto._episode_dtype)[:, 0]["state"]["k"]   # a view: each step index
         self._rngs: list[np.random.Generator | None] = [None] * n
         self._tasks: list[Any] = [None] * n
         self._needs_reset = np.zeros(n, dtype=bool)
         self._all = np.ones(n, dtype=bool)
         self._started = False
 
+    _env_class = UWManipEnv          # the single env whose kernel, episodes and checks this batches
     _spec = None
     spec = UWManipEnv.spec           # make_vec sets the registered spec: the episode length is filled in the same way
 
@@ -109,8 +112,9 @@ class UWManipVectorEnv(VectorEnv):
             if self._rngs[i] is None:
                 self._rngs[i], _ = seeding.np_random()
             seq = np.random.SeedSequence(int(self._rngs[i].integers(0, 2 ** 63)))
-        self._tasks[i] = new_episode(self.episode_spec, seq, self._episodes[i]).task
-        E.reset_one(self._episodes[i], rec, obs)
+        self._tasks[i] = self._proto._new_episode(seq, self._episodes[i]).task
+        if self._kernel.reset_one(self._episodes[i], rec, obs) == E.STATUS_BAD_REFERENCE:
+            raise RuntimeError(f"sub-env {i}: the task's reference could not be solved at t = 0: {self._tasks[i]}")
 
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
         check_no_options(options)
@@ -124,7 +128,7 @@ class UWManipVectorEnv(VectorEnv):
         else:
             first = check_seed(seed)                    # the single env's check and message
             seeds = [None] * self.num_envs if first is None else [first + i for i in range(self.num_envs)]
-        recs = np.empty((self.num_envs, RECORD_WORDS))
+        recs = np.empty((self.num_envs, self._record_words))
         obs = np.empty((self.num_envs, self._proto.obs_layout.size), dtype=np.float32)
         for i, s in enumerate(seeds):
             self._start_episode(i, s, recs[i], obs[i])
@@ -136,8 +140,8 @@ class UWManipVectorEnv(VectorEnv):
         if not self._started:
             raise ResetNeeded("call reset() before step()")
         a = np.asarray(actions)
-        if a.shape != (self.num_envs, 3):
-            raise ValueError(f"actions must have shape ({self.num_envs}, 3), got {a.shape}")
+        if a.shape != (self.num_envs, self._proto.n_joints):
+            raise ValueError(f"actions must have shape ({self.num_envs}, {self._proto.n_joints}), got {a.shape}")
         if a.dtype != np.float32 and a.dtype != np.float64:
             if a.dtype.kind not in "biuf":
                 raise ValueError(f"actions must be numeric, got dtype {a.dtype}")
@@ -146,19 +150,22 @@ class UWManipVectorEnv(VectorEnv):
             rows = np.nonzero(~np.all(np.isfinite(a), axis=1))[0]
             raise ValueError(f"actions contain NaN or inf (sub-envs {rows.tolist()})")
         n = self.num_envs
-        recs = np.empty((n, RECORD_WORDS))
+        recs = np.empty((n, self._record_words))
         obs = np.empty((n, self._proto.obs_layout.size), dtype=np.float32)
         status = np.zeros(n, dtype=np.int64)
         restarting = self._needs_reset.copy()
         active = ~restarting
-        kernel = E.step_batch if n >= PARALLEL_MIN_ENVS else E.step_batch_serial
+        kernel = self._kernel.step_batch if n >= PARALLEL_MIN_ENVS else self._kernel.step_batch_serial
         kernel(self._episodes, a, active, recs, obs, status)
+        if (status == E.STATUS_BAD_REFERENCE).any():
+            rows = np.nonzero(status == E.STATUS_BAD_REFERENCE)[0].tolist()
+            raise RuntimeError(f"sub-envs {rows}: the task's reference could not be solved")
         for i in np.nonzero(restarting)[0]:             # NEXT_STEP autoreset: this step starts a new episode
             self._start_episode(i, None, recs[i], obs[i])
         terminated = (status == E.STATUS_DIVERGED) & active
         # as the single env (and an outer TimeLimit): may coincide with termination
         truncated = (self._steps_taken >= self.max_episode_steps) & active
-        rewards = np.where(active, recs[:, _REWARD], 0.0)
+        rewards = np.where(active, recs[:, self._reward_index], 0.0)
         done = terminated | truncated
         if self.autoreset_mode == AutoresetMode.NEXT_STEP:
             self._needs_reset = done
@@ -179,7 +186,7 @@ class UWManipVectorEnv(VectorEnv):
 
     def _infos(self, recs: np.ndarray, diverged: np.ndarray, mask: np.ndarray | None = None) -> dict:
         """Gymnasium's dict-of-arrays infos of a batch of step records, with "_key" masks (default: all)."""
-        infos: dict[str, np.ndarray] = {name: recs[:, col] for name, col in _INFO_COLUMNS}
+        infos: dict[str, np.ndarray] = {name: recs[:, col] for name, col in self._info_columns}
         infos["diverged"] = diverged
         mask = self._all if mask is None else mask
         for name in list(infos):
@@ -193,3 +200,15 @@ class UWManipVectorEnv(VectorEnv):
 
     def close_extras(self, **kwargs) -> None:
         self._proto.close()
+
+
+class ArmVectorEnv(UWManipVectorEnv):
+    """:class:`UWManipVectorEnv` of :class:`~uwmanip_gym.envs.ArmEnv`: ``num_envs`` arms of an ArmSpec stepped
+    together in one compiled call (``gym.make_vec("UWManip-Alpha5-Track-v0", num_envs,
+    vectorization_mode="vector_entry_point")``); ``**env_kwargs`` are ArmEnv's."""
+
+    @property
+    def _env_class(self):
+        from uwmanip_gym.envs.arm_env import ArmEnv
+
+        return ArmEnv
