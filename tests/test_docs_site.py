@@ -385,7 +385,10 @@ def test_site_in_a_browser(served):
             page.on("console", lambda m: problems.append(f"{page.url}: console {m.type}: {m.text}")
                     if m.type == "error" else None)
             page.on("pageerror", lambda e: problems.append(f"{page.url}: page error: {e}"))
-            page.on("requestfailed", lambda r: problems.append(f"{page.url}: request failed: {r.url}"))
+            # a fetch cut off by the next navigation (net::ERR_ABORTED: the search fetches its hits' pages for
+            # their summaries) is no fault of the site; any other failed request is
+            page.on("requestfailed", lambda r: None if r.failure == "net::ERR_ABORTED" else
+                    problems.append(f"{page.url}: request failed: {r.url} ({r.failure})"))
             page.route(re.compile(r"^(?!http://127\.0\.0\.1:)"), lambda route: (
                 problems.append(f"{page.url}: request to another host: {route.request.url}"), route.abort()))
 
@@ -394,6 +397,7 @@ def test_site_in_a_browser(served):
             page.wait_for_selector("#search-results ul.search li", timeout=30_000)
             hits = page.eval_on_selector_all("#search-results ul.search li a", "els => els.map(e => e.href)")
             assert any(h.split("#")[0].endswith(f"envs/{env_id}.html") for h in hits), hits
+            page.wait_for_load_state("networkidle")
 
             for env_id in registry.env_ids():
                 page.goto(f"{served}/envs/{env_id}.html")

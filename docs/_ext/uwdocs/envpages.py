@@ -281,10 +281,13 @@ def _observation_names(env, size: int) -> list[str] | None:
     if layout is None or not hasattr(layout, "fields") or not hasattr(layout, "slice"):
         return None
     names = [""] * size
-    for field in layout.fields:
-        sl = layout.slice(field)
-        for k, i in enumerate(range(*sl.indices(size))):
-            names[i] = f"`{field}[{k}]`"
+    try:
+        for field in layout.fields:
+            sl = layout.slice(field)
+            for k, i in enumerate(range(*sl.indices(size))):
+                names[i] = f"`{field}[{k}]`"
+    except (AttributeError, KeyError, TypeError, ValueError):   # a layout of another shape: indices only
+        return None
     return names if all(names) else None
 
 
