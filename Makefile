@@ -35,7 +35,7 @@ bench: venv
 # checked, external ones are not (no network in CI). tests/test_docs_site.py builds it the same way.
 DOCS_OUT ?= docs/_build/html
 docs: venv
-	$(BIN)/python -m sphinx -W --keep-going -E -q -b html docs $(DOCS_OUT)
+	$(BIN)/python -m sphinx -W --keep-going -E -q -b html -d docs/_build/doctrees docs $(DOCS_OUT)
 
 clean:
 	rm -rf $(VENV) results docs/_build docs/api docs/notebooks docs/jupyter_execute
