@@ -42,6 +42,8 @@ class CTCGains:
 # double closed-loop pole at -omega on every joint, Kp = omega^2, Kd = 2 omega, omega = 39.81 rad/s (both laws).
 CTC_GAINS = CTCGains(kp=(1585.0, 1585.0, 1585.0), kd=(79.62, 79.62, 79.62))
 CTC_DOB_GAINS = CTC_GAINS
+# `python -m baselines.tune --robot alpha5 ctc ctc_dob`: omega = 63.10 rad/s (both laws)
+ALPHA5_CTC_GAINS = CTCGains(kp=(3981.0,) * 4, kd=(126.2,) * 4)
 
 
 class CTC(Controller):
@@ -49,6 +51,7 @@ class CTC(Controller):
 
     gains_type = CTCGains
     default_gains = CTC_GAINS
+    gains_by_arm = {"reach_alpha5": ALPHA5_CTC_GAINS}
     name = "CTC"
 
     def acceleration(self, parts) -> np.ndarray:

@@ -26,6 +26,9 @@ class PIDGains:
 # Output of `python -m baselines.tune pid` (docs/controllers.md): nominal plant, no disturbance;
 # triple closed-loop pole at -omega, omega = 6.325 rad/s.
 PID_GAINS = PIDGains(kp=(95.25, 83.17, 9.283), ki=(200.8, 175.3, 19.57), kd=(15.06, 13.15, 1.468))
+# `python -m baselines.tune --robot alpha5 pid`: the same rule on the Alpha 5's two tasks; omega = 8.601 rad/s
+ALPHA5_PID_GAINS = PIDGains(kp=(165.9, 28.95, 28.9, 5.693), ki=(475.6, 82.99, 82.86, 16.32),
+                            kd=(19.29, 3.366, 3.36, 0.662))
 
 
 class PID(Controller):
@@ -33,6 +36,7 @@ class PID(Controller):
 
     gains_type = PIDGains
     default_gains = PID_GAINS
+    gains_by_arm = {"reach_alpha5": ALPHA5_PID_GAINS}
     name = "PID"
 
     def _reset_rows(self, rows: np.ndarray) -> None:

@@ -29,6 +29,8 @@ class SMCGains:
 # Output of `python -m baselines.tune smc` (docs/controllers.md): nominal plant, no disturbance;
 # grid point lam = 64 1/s, k = 23.78 1/s, sigma = 0.05.
 SMC_GAINS = SMCGains(lam=(64.0, 64.0, 64.0), ks=(18.87, 16.48, 1.839), ksat=(1.0, 2.0, 0.5), phi=(0.1, 0.1, 0.1))
+# `python -m baselines.tune --robot alpha5 smc`: lam = 64 1/s, k = 84.46 1/s, sigma = 0.05
+ALPHA5_SMC_GAINS = SMCGains(lam=(64.0,) * 4, ks=(63.14, 11.02, 11.0, 2.167), ksat=(0.45,) * 4, phi=(0.1,) * 4)
 
 
 class SMC(Controller):
@@ -36,6 +38,7 @@ class SMC(Controller):
 
     gains_type = SMCGains
     default_gains = SMC_GAINS
+    gains_by_arm = {"reach_alpha5": ALPHA5_SMC_GAINS}
     name = "SMC"
 
     def torque(self, parts):

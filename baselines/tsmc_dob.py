@@ -54,6 +54,10 @@ class TSMCDOBGains:
 
 # gamma from `python -m baselines.tune tsmc_dob` (docs/controllers.md): nominal plant, no disturbance.
 TSMCDOB_GAINS = TSMCDOBGains(gamma=(6.229, 6.229, 6.229))
+# `python -m baselines.tune --robot alpha5 tsmc_dob tsmc_dob_eq`: the same rule on the Alpha 5's two tasks (the law
+# with the equivalent term at the grid's largest gamma, 20)
+ALPHA5_TSMCDOB_GAINS = TSMCDOBGains(gamma=(2.449,) * 4)
+ALPHA5_TSMCDOB_EQ_GAINS = TSMCDOBGains(gamma=(20.0,) * 4, equivalent_term=True)
 
 
 class DisturbanceObserver:
@@ -145,6 +149,7 @@ class TSMCDOB(ObserverRows, Controller):
 
     gains_type = TSMCDOBGains
     default_gains = TSMCDOB_GAINS
+    gains_by_arm = {"reach_alpha5": ALPHA5_TSMCDOB_GAINS}
     name = "TSMC+DOB"
 
 
@@ -181,4 +186,5 @@ class TSMCDOBEq(TSMCDOB):
     """TSMC+DOB with the standard equivalent-control term of the terminal surface (not the paper's (15))."""
 
     default_gains = TSMCDOB_EQ_GAINS
+    gains_by_arm = {"reach_alpha5": ALPHA5_TSMCDOB_EQ_GAINS}
     name = "TSMC+DOB+eq"

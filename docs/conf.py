@@ -38,7 +38,7 @@ root_doc = "index"
 exclude_patterns = [
     "_build", "_ext", "Thumbs.db", ".DS_Store",
     # included into results/index.md, or generated from results.json there, rather than pages of their own
-    "results/rl/summary.md", "results/compare/report.md",
+    "results/rl/summary.md", "results/compare/report.md", "results/alpha5/results.md",
 ]
 
 # -- MyST -------------------------------------------------------------------------------------------------------

@@ -50,7 +50,8 @@ _WAVE_PHASE = field_slice(ARM_EPISODE, "state.wave_phase")
 
 def arm_reach(spec: ArmSpec) -> float:
     """The reach of an arm from its second joint: the lengths of the joint offsets after it and of the tip [m]."""
-    return sum(math.hypot(*j.origin_xyz) for j in spec.joints[2:]) + math.hypot(*spec.tip)
+    length = lambda v: math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])     # noqa: E731  (IEEE sqrt: any CPU)
+    return sum(length(j.origin_xyz) for j in spec.joints[2:]) + length(spec.tip)
 
 
 def arm_disturbance(config: DisturbanceConfig, spec: ArmSpec) -> DisturbanceConfig:

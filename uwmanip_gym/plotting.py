@@ -59,8 +59,16 @@ def to_png(fig) -> bytes:
     return buf.getvalue()
 
 
-def _joint_panels(plt, ylabel: str):
-    fig, axes = plt.subplots(3, 1, figsize=(7, 7.5), sharex=True)
+def _joints(ev: Evaluation, env_id: str) -> int:
+    """The joint count of an env's traces (3 when there are none)."""
+    for e in ev.select(env_id=env_id):
+        if e.trace is not None:
+            return int(np.shape(e.trace["q"])[1])
+    return 3
+
+
+def _joint_panels(plt, ylabel: str, joints: int = 3):
+    fig, axes = plt.subplots(joints, 1, figsize=(7, 2.5 * joints), sharex=True)
     for j, ax in enumerate(axes):
         ax.set_ylabel(ylabel.format(j=j + 1))
         ax.grid(alpha=0.3)
@@ -71,7 +79,7 @@ def _joint_panels(plt, ylabel: str):
 def plot_joint_errors(ev: Evaluation, env_id: str, path: str | Path | None = None, title: str = ""):
     """Joint errors q_d - q over time, one panel per joint: the median over seeds and the 10-90% band."""
     plt = _pyplot()
-    fig, axes = _joint_panels(plt, "error in q{j} [rad]")
+    fig, axes = _joint_panels(plt, "error in q{j} [rad]", _joints(ev, env_id))
     for i, policy in enumerate(ev.policies):
         eps = _traces(ev, policy, env_id)
         if not eps:
@@ -132,7 +140,7 @@ def plot_torques(ev: Evaluation, env_id: str, path: str | Path | None = None, se
                  title: str = ""):
     """Commanded joint torques over time on one seed, one panel per joint."""
     plt = _pyplot()
-    fig, axes = _joint_panels(plt, "tau{j} [N m]")
+    fig, axes = _joint_panels(plt, "tau{j} [N m]", _joints(ev, env_id))
     for i, policy in enumerate(ev.policies):
         eps = _traces(ev, policy, env_id, seed)
         if not eps:

@@ -51,6 +51,8 @@ import math
 
 import numpy as np
 
+from uwmanip_gym import portable as pm
+
 from uwmanip_gym.arms.spec import ArmSpec, Cylinder, Fluid, Joint, Link, matrix_rpy
 from uwmanip_gym.model import finite_cylinder_drag_ratio
 
@@ -63,8 +65,8 @@ LITRE = 1e-3                        # [m^3] per L
 # ---- [DS] Table 1: the standard DH parameters (mm, rad); theta_c = atan(40 / 145.3), a1 = sqrt(40^2 + 145.3^2) ---
 D0 = 46.2 * MM                      # base joint face to the shoulder's common normal, along axis E
 A0 = 20.0 * MM                      # axis E to axis D
-THETA_C = math.atan2(40.0, 145.3)   # the upper arm's dog-leg: 40 mm across over 145.3 mm along
-A1 = math.hypot(40.0, 145.3) * MM   # axis D to axis C (150.7 mm)
+THETA_C = pm.atan2(40.0, 145.3)     # the upper arm's dog-leg: 40 mm across over 145.3 mm along
+A1 = math.sqrt(40.0 ** 2 + 145.3 ** 2) * MM       # axis D to axis C (150.7 mm)
 A2 = 20.0 * MM                      # axis C to the forearm axis (axis B)
 D3 = -180.0 * MM                    # along the forearm, the elbow's common normal to the jaws' centre
 # (d, a, alpha) of rows 0..2, each row's constant theta offset (rows 0..3), and row 3's d (the tip)
@@ -123,14 +125,21 @@ FOREARM_RUN = L_ELBOW + JAW_MOUNT + JAW_OFFSET + L_JAWS     # elbow to the jaw t
 CA, CD, CF = 1.0, 1.2, 0.01
 
 
+# Portable sin, cos and atan2 and plain-Python products throughout (no libm variant, no BLAS): the spec has the same
+# bits on every CPU, and so have the env's episodes (tests/test_golden.py's cross-CPU test)
 def _rx(t: float) -> np.ndarray:
-    c, s = math.cos(t), math.sin(t)
+    c, s = pm.cos(t), pm.sin(t)
     return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
 
 
 def _rz(t: float) -> np.ndarray:
-    c, s = math.cos(t), math.sin(t)
+    c, s = pm.cos(t), pm.sin(t)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a b of 3 x 3 matrices, summed in a fixed order."""
+    return np.array([[a[i, 0] * b[0, j] + a[i, 1] * b[1, j] + a[i, 2] * b[2, j] for j in range(3)] for i in range(3)])
 
 
 def _rpy(R: np.ndarray) -> tuple[float, float, float]:
@@ -151,7 +160,7 @@ def _hull(coeffs: dict) -> tuple[tuple[Cylinder, ...], ...]:
         return finite_cylinder_drag_ratio(run / (2.0 * radius))
 
     z, y = (0.0, 0.0, 1.0), (0.0, 1.0, 0.0)
-    tube = (math.cos(THETA_C), -math.sin(THETA_C), 0.0)     # link 2's tube: through the middle of D-C, at theta_c
+    tube = (pm.cos(THETA_C), -pm.sin(THETA_C), 0.0)     # link 2's tube: through the middle of D-C, at theta_c
     forearm = factor(FOREARM_RUN)
     turret = (Cylinder(R_TUBE, L_TURRET, (0.0, 0.0, 0.5 * L_TURRET), z, drag_factor=factor(L_TURRET), **coeffs),)
     upper = (Cylinder(R_TUBE, L_UPPER, (0.5 * A1, 0.0, 0.0), tube, drag_factor=factor(L_UPPER), **coeffs),
@@ -169,11 +178,9 @@ def drive_armature() -> tuple[float, ...]:
     less the datasheet link's own (its inertia about the axis through the joint origin, from Table 2)."""
     out = []
     for (name, mass, com, inertia, _, _), total in zip(LINK_TABLE, PROFILE_JOINT_INERTIA):
-        c = np.array(com) * MM
-        ixx, iyy, izz, ixy, ixz, iyz = _urdf_inertia(*inertia)
-        about_com = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
-        z = np.array([0.0, 0.0, 1.0])                               # every joint turns about its link's z
-        own = z @ (about_com + mass * (c @ c * np.eye(3) - np.outer(c, c))) @ z
+        cx, cy, _ = (MM * x for x in com)
+        izz = _urdf_inertia(*inertia)[2]
+        own = izz + mass * (cx * cx + cy * cy)        # about the joint's axis, its link's z (parallel axis theorem)
         if own > total:
             raise ValueError(f"{name}: the datasheet's inertia about the joint axis exceeds the profile's")
         out.append(float(total - own))
@@ -203,9 +210,9 @@ def alpha5(payload_mass: float = 0.0, payload_volume: float = 0.0, *, friction: 
              tuple(MM * c for c in (com if cob is None else cob)))
         for (name, mass, com, inertia, volume, cob), hull in zip(LINK_TABLE, _hull(coeffs)))
     mount = _rx(math.pi) if inverted else np.eye(3)
-    origins = [((0.0, 0.0, 0.0), mount @ _rz(THETA_OFFSETS[0]))]
+    origins = [((0.0, 0.0, 0.0), _mul(mount, _rz(THETA_OFFSETS[0])))]
     for (d, a, alpha), offset in zip(DH_ROWS, THETA_OFFSETS[1:]):
-        origins.append(((a, 0.0, d), _rx(alpha) @ _rz(offset)))
+        origins.append(((a, 0.0, d), _mul(_rx(alpha), _rz(offset))))
     reading = {True: "datasheet", False: "none"}.get(friction, friction) if isinstance(friction, (bool, str)) \
         else None
     if reading not in FRICTION_READINGS:

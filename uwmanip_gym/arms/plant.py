@@ -20,7 +20,8 @@ and gravity, the record's fields are
   means, not linear, computed as chain_coefficients does (the other links' stay the spec's);
 - ``coulomb``, ``viscous``: the given values; everything else (the geometry, the integer fields): the spec's.
 
-So all but the two weighted means are one product ``(1, s_m, s_a, m_p, V_p, s_d, s_f, s_l) @ basis``, the basis a
+So all but the two weighted means are one product ``(1, s_m, s_a, m_p, V_p, s_d, s_f, s_l) @ basis`` (summed row
+by row in a fixed order, the same bits on every CPU), the basis a
 CHAIN record per factor (row "1": the parts no factor scales, such as rho g V_i and rho pi r^2), built once.
 """
 
@@ -247,8 +248,9 @@ class PlantBasis:
         """The CHAIN buffer of the plant ``scaled_spec(spec, **factors)``.
 
         Args:
-            mass_scale, added_mass_scale, drag_scale, skin_friction_scale, linear_damping_scale, payload_mass,
-                payload_volume, coulomb, viscous: as :func:`scaled_spec`'s (and refused where it refuses them).
+            mass_scale, added_mass_scale, drag_scale, skin_friction_scale, linear_damping_scale: as
+                :func:`scaled_spec`'s (and refused where it refuses them).
+            payload_mass, payload_volume, coulomb, viscous: as :func:`scaled_spec`'s.
             out: a float64 array of shape (words(CHAIN),) to write into (a row or slice of a bigger buffer, say);
                 None: a new one.
 
@@ -274,7 +276,12 @@ class PlantBasis:
                 raise ValueError("out must be writeable")
             out[:] = self._template
             buf = out
-        values = np.array((1.0, s_m, s_a, mp, vp, s_d, s_f, s_l)) @ self._basis
+        # the product with the basis, row by row in a fixed order: elementwise IEEE operations give the same bits on
+        # every CPU (a BLAS product sums in the order of the CPU's kernel)
+        basis = self._basis
+        values = basis[0].copy()
+        for factor, row in zip((s_m, s_a, mp, vp, s_d, s_f, s_l), basis[1:]):
+            values += factor * row
         buf[_BODY] = values[:_BODY_WORDS]
         buf[_HULL] = values[_BODY_WORDS:]
         if mp or vp:                                    # as chain_coefficients: the payload joins the last link

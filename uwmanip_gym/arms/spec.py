@@ -21,6 +21,7 @@ from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
+from uwmanip_gym import portable as pm
 from uwmanip_gym.layouts import MAX_CHAIN_CYLINDERS, MAX_CHAIN_JOINTS
 from uwmanip_gym.validation import check_real, check_reals
 
@@ -34,7 +35,8 @@ Vec3 = tuple[float, float, float]
 def rpy_matrix(rpy) -> np.ndarray:
     """The rotation of URDF's roll-pitch-yaw (fixed axes x, y, z): Rz(yaw) @ Ry(pitch) @ Rx(roll)."""
     r, p, y = rpy
-    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
+    # portable sin and cos: the same bits on every CPU (glibc's sin and cos pick an FMA variant by CPU)
+    cr, sr, cp, sp, cy, sy = pm.cos(r), pm.sin(r), pm.cos(p), pm.sin(p), pm.cos(y), pm.sin(y)
     return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
                      [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
                      [-sp, cp * sr, cp * cr]])
@@ -42,11 +44,11 @@ def rpy_matrix(rpy) -> np.ndarray:
 
 def matrix_rpy(R) -> Vec3:
     """The (roll, pitch, yaw) of :func:`rpy_matrix` for a rotation matrix (yaw 0 at gimbal lock)."""
-    c = math.hypot(R[0, 0], R[1, 0])
-    pitch = math.atan2(-R[2, 0], c)
+    c = math.sqrt(R[0, 0] * R[0, 0] + R[1, 0] * R[1, 0])
+    pitch = pm.atan2(-R[2, 0], c)
     if c > 1e-12:
-        return (math.atan2(R[2, 1], R[2, 2]), pitch, math.atan2(R[1, 0], R[0, 0]))
-    return (math.atan2(-R[1, 2], R[1, 1]), pitch, 0.0)
+        return (pm.atan2(R[2, 1], R[2, 2]), pitch, pm.atan2(R[1, 0], R[0, 0]))
+    return (pm.atan2(-R[1, 2], R[1, 1]), pitch, 0.0)
 
 
 def _unit(name: str, value) -> Vec3:

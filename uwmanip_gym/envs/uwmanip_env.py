@@ -100,7 +100,8 @@ class UWManipEnv(gym.Env):
     "paper", "rough", "ocean" or a DisturbanceConfig; "ocean" adds joint friction, rocks, vortex-induced lift, waves
     and finite-length drag, docs/model.md section 12), ``dt`` (control period in [1e-4, 1] s, 0.01 s), ``substeps``
     (RK4 steps per period, 1 to 1000, 2), ``path`` ("shoulder" or "literal", see docs/tasks.md), ``randomize``
-    (random tasks for training), ``encoder_only``, ``reward_weights`` (3 numbers in [0, 1e6]), ``max_joint_speed``
+    (random tasks for training), ``encoder_only`` (measure q only, no qd: the paper's assumption; 12 values instead of
+    15), ``reward_weights`` (3 numbers in [0, 1e6]), ``max_joint_speed``
     (in (0, 1000] rad/s, 50), ``render_mode`` ("rgb_array" or "human"). Flags must be bools and numbers real numbers
     (numpy scalars included), else TypeError; a value out of range raises ValueError. ``reset`` takes a seed (None
     or an integer >= 0) and no options.
