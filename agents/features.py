@@ -114,9 +114,9 @@ class FeatureMap:
     def to_json(self) -> bool | dict[str, Any]:
         return True if self.kind == "errors" else dataclasses.asdict(self)
 
-    def extra(self) -> int:
-        """How many values the map appends to the observation."""
-        return 6 if self.kind == "errors" else 9
+    def extra(self, n_joints: int = 3) -> int:
+        """How many values the map appends to the observation of an arm of n_joints."""
+        return (2 if self.kind == "errors" else 3) * n_joints
 
     def __call__(self, obs: np.ndarray, layout: ObsLayout) -> np.ndarray:
         if self.kind == "errors":
@@ -124,7 +124,7 @@ class FeatureMap:
         return task_scaled_features(obs, layout, self.obs_scale, self.e_fine, self.e_coarse, self.rate_scale)
 
     def space(self, layout: ObsLayout) -> spaces.Box:
-        low = np.full(layout.size + self.extra(), -np.inf, dtype=np.float32)
+        low = np.full(layout.size + self.extra(layout.n_joints), -np.inf, dtype=np.float32)
         return spaces.Box(low, -low, dtype=np.float32)
 
 
@@ -155,10 +155,10 @@ class Features(Stage):
         self.layout = layout
 
     def width(self, n: int) -> int:
-        return n + self.features.extra()
+        return n + self.features.extra(self.layout.n_joints)
 
     def input_width(self, n: int) -> int | None:
-        return n - self.features.extra()
+        return n - self.features.extra(self.layout.n_joints)
 
     def check_input(self, n: int) -> None:
         if n != self.layout.size:
@@ -169,7 +169,7 @@ class Features(Stage):
         return self.features.space(self.layout)
 
     def describe(self) -> str:
-        return f" + {self.features.extra()} ({self.features.kind} features)"
+        return f" + {self.features.extra(self.layout.n_joints)} ({self.features.kind} features)"
 
     def observation(self, x, obs, starts, ended=None):
         if ended is not None:

@@ -361,6 +361,8 @@ class AgentPolicy:
                 **(extra or {})}
         if self.expected_layout is not None:          # what load checks the network and the env against
             meta["encoder_only"] = self.expected_layout.encoder_only
+            if self.expected_layout.n_joints != 3:    # (the paper arm's 3 is what a folder without it means)
+                meta["n_joints"] = self.expected_layout.n_joints
         train_freq = getattr(self.model, "train_freq", None)
         if hasattr(train_freq, "frequency"):          # off-policy: model.zip holds it only as a pickle
             meta["train_freq"] = [int(train_freq.frequency), str(train_freq.unit.value)]
@@ -403,7 +405,8 @@ class AgentPolicy:
                 else InferenceModel(model_file, meta["algo"])
         try:
             pipeline = stages.load(meta["pipeline"], folder, getattr(env, "unwrapped", env))
-            policy = cls(model, env=env, pipeline=pipeline, trained_layout=ObsLayout(meta["encoder_only"]))
+            policy = cls(model, env=env, pipeline=pipeline,
+                         trained_layout=ObsLayout(meta["encoder_only"], meta["n_joints"]))
         except ValueError as err:
             raise ValueError(f"{folder}: {err}") from None
         policy.meta = meta
@@ -500,10 +503,13 @@ def _checked_fields(meta: dict[str, Any], folder: Path) -> dict[str, Any]:
     encoder_only = meta.get("encoder_only", env_kwargs.get("encoder_only", False))
     if not isinstance(encoder_only, bool):
         raise ValueError(f"encoder_only must be true or false, got {encoder_only!r}")
+    n_joints = meta.get("n_joints", 3)
+    if isinstance(n_joints, bool) or not isinstance(n_joints, int) or not 1 <= n_joints <= 8:
+        raise ValueError(f"n_joints must be an integer from 1 to 8, got {n_joints!r}")
     train_freq = meta.get("train_freq")
     if train_freq is not None and not (isinstance(train_freq, list) and len(train_freq) == 2
                                        and isinstance(train_freq[0], int) and not isinstance(train_freq[0], bool)
                                        and train_freq[0] >= 1 and train_freq[1] in ("step", "episode")):
         raise ValueError(f"train_freq must be [n >= 1, \"step\" or \"episode\"], got {train_freq!r}")
     return {"pipeline": specs, "normalized_obs": any(s["stage"] == "normalize" for s in specs),
-            "encoder_only": encoder_only}
+            "encoder_only": encoder_only, "n_joints": n_joints}

@@ -137,7 +137,7 @@ class TrainingRewardWrapper(gym.Wrapper):
     def step(self, action):
         a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
         obs, env_reward, terminated, truncated, info = self.env.step(action)
-        da = np.zeros(3) if self._previous is None else a - self._previous
+        da = np.zeros_like(a) if self._previous is None else a - self._previous
         self._previous = a
         e = info["q_ref"] - info["q"]
         edot = info["qd_ref"] - info["qd"]
@@ -158,7 +158,7 @@ class TrainingRewardVecEnv(VecEnvWrapper):
         super().__init__(venv)
         self.reward_spec = _reward_spec(reward, kwargs)
         self._actions: np.ndarray | None = None
-        self._previous = np.zeros((self.num_envs, 3))
+        self._previous = np.zeros((self.num_envs, *venv.action_space.shape))
         self._fresh = np.ones(self.num_envs, dtype=bool)
 
     def reset(self):

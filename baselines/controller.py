@@ -158,8 +158,14 @@ class Controller:
 
 
 def validate_gains(gains) -> None:
-    """Check every numeric field of a gains dataclass: finite, >= 0, a scalar or one value per joint."""
+    """Check every numeric field of a gains dataclass: finite, >= 0, a scalar or one value per joint (the same
+    number of joints in every field)."""
+    sizes = {}
     for f in dataclasses.fields(gains):
         v = getattr(gains, f.name)
         if not isinstance(v, (bool, str)):
-            _per_joint(f.name, v)
+            arr = _per_joint(f.name, v)
+            if arr.ndim == 1:
+                sizes[f.name] = arr.size
+    if len(set(sizes.values())) > 1:
+        raise ValueError(f"the gains give different numbers of joints: {sizes}")

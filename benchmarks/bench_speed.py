@@ -10,7 +10,11 @@ Measures, with the "paper" disturbances on (the default):
 * env-steps/s of the native batched env (gym.make_vec, vector_entry_point) at N = 1 ... 16384 against Reacher-v5
   in gymnasium's SyncVectorEnv (whose throughput hardly depends on N; measured at N = 64);
 * import time of uwmanip_gym, and the latency of the first reset + step in a fresh process, with numba's cache
-  warm and with an empty cache (the one-off compilation after installing).
+  warm and with an empty cache (the one-off compilation after installing);
+* the Reach Alpha 5 (``UWManip-Alpha5-Track-v0``, issue 21) against MuJoCo's Gymnasium env of the same arm
+  (benchmarks/mujoco_arm_env.py: the MJCF of ``to_mjcf``, the same dt, substeps and integrator) and Reacher-v5:
+  the single env in turns, and the batched env at N = 4096 against both in SyncVectorEnv (N = 64).
+  ``--arm-only`` runs this part alone.
 Actions are pre-sampled; every figure is the best of several repeats, and ratios are taken within the run.
 """
 
@@ -111,13 +115,72 @@ def subprocess_seconds(code: str, repeats: int = 3, cold: bool = False) -> float
     return min(wall(code) for _ in range(repeats)) - base
 
 
+ARM_ENV_ID = "UWManip-Alpha5-Track-v0"
+
+
+def arm_rates(steps: int, repeats: int, n_batch: int) -> dict[str, float]:
+    """The Alpha 5 env against MuJoCo's env of the same arm and Reacher-v5 (module docstring), in turns."""
+    from mujoco_arm_env import MujocoArmEnv
+
+    from uwmanip_gym.arms import alpha5
+
+    envs, single = [], {}
+    for name, make in (("alpha5", lambda: gym.make(ARM_ENV_ID)), ("mujoco_alpha5", lambda: MujocoArmEnv(alpha5())),
+                       ("reacher", lambda: gym.make("Reacher-v5"))):
+        env = make()
+        env.reset(seed=0)
+        acts = np.stack([env.action_space.sample() for _ in range(1000)])
+
+        def run(n, env=env, acts=acts):
+            for k in range(n):
+                _, _, term, trunc, _ = env.step(acts[k % 1000])
+                if term or trunc:
+                    env.reset()
+
+        run(200)
+        single[name] = run
+        envs.append(env)
+    res = {f"single_{k}": v for k, v in paired_rates(single, steps // 3, repeats).items()}
+    sync = 64
+    batched_steps = max(20, 2 * steps // n_batch)
+    for name, make, n in (
+            ("vec_alpha5", lambda k: gym.make_vec(ARM_ENV_ID, num_envs=k, vectorization_mode="vector_entry_point"),
+             n_batch),
+            ("sync_mujoco_alpha5", lambda k: gym.vector.SyncVectorEnv([lambda: MujocoArmEnv(alpha5())] * k), sync),
+            ("sync_reacher", lambda k: gym.make_vec("Reacher-v5", num_envs=k, vectorization_mode="sync"), sync)):
+        res[name] = vector_rate(make, n, batched_steps if n == n_batch else max(20, steps // 150), repeats)
+    for env in envs:
+        env.close()
+    return res
+
+
+def print_arm_table(res: dict, n_batch: int) -> None:
+    a, m, r = res["single_alpha5"], res["single_mujoco_alpha5"], res["single_reacher"]
+    print(f"\n# The Reach Alpha 5 ({ARM_ENV_ID}, 'paper' disturbances) against MuJoCo's env of the same arm\n")
+    print("| measurement | Alpha 5 env | MuJoCo env of the Alpha 5 | Reacher-v5 | vs MuJoCo | vs Reacher |")
+    print("|---|---|---|---|---|---|")
+    print(f"| single env, steps/s (in turns) | {a:,.0f} | {m:,.0f} | {r:,.0f} | {a / m:.2f}x | {a / r:.2f}x |")
+    v, sm, sr = res["vec_alpha5"], res["sync_mujoco_alpha5"], res["sync_reacher"]
+    print(f"| batched N = {n_batch} (MuJoCo, Reacher: SyncVectorEnv N = 64), env-steps/s | {v:,.0f} | {sm:,.0f} | "
+          f"{sr:,.0f} | {v / sm:.1f}x | {v / sr:.1f}x |")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="fewer steps and batch sizes (for a smoke run)")
+    parser.add_argument("--arm-only", action="store_true", help="only the Reach Alpha 5 against MuJoCo")
     parser.add_argument("--json", default=None, help="also write the results to this JSON file")
     args = parser.parse_args()
     steps, repeats = (3000, 2) if args.quick else (30000, 5)
     sizes = (1, 64, 1024) if args.quick else (1, 64, 1024, 4096, 16384)
+    n_arm = 1024 if args.quick else 4096
+    if args.arm_only:
+        res = arm_rates(steps, repeats, n_arm)
+        print_arm_table(res, n_arm)
+        if args.json:
+            with open(args.json, "w") as f:
+                json.dump(res, f, indent=1)
+        return
 
     res: dict[str, float] = {}
     res["import_s"] = subprocess_seconds("import uwmanip_gym")
@@ -177,6 +240,9 @@ def main() -> None:
     print(f"\nimport uwmanip_gym: {res['import_s']:.2f} s; first make + reset + step in a fresh process "
           f"(warm numba cache): {res['first_step_s']:.2f} s; the same with an empty numba cache (compiling): "
           f"{res['first_step_cold_s']:.1f} s")
+    arm = arm_rates(steps, repeats, n_arm)
+    print_arm_table(arm, n_arm)
+    res.update({f"arm_{k}": v for k, v in arm.items()})
     if args.json:
         with open(args.json, "w") as f:
             json.dump(res, f, indent=1)

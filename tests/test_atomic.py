@@ -152,7 +152,7 @@ def test_tune_writes_out_atomically(tmp_path, monkeypatch):
     from baselines import tune
 
     result = {"controller": "pid", "point": [1.0], "gains": {"kp": [1.0]}, "cost": 0.5, "grid_size": 1}
-    monkeypatch.setattr(tune, "tune", lambda name: dict(result))
+    monkeypatch.setattr(tune, "tune", lambda name, **kw: dict(result))
     out = tmp_path / "gains.json"
     out.write_text("old")
     tune.main(["pid", "--out", str(out)])

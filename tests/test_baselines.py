@@ -376,11 +376,19 @@ def test_negative_or_non_finite_gain_raises(bad):
         TSMCDOBGains(gamma=(1.0, bad, 1.0))
 
 
-def test_smc_boundary_layer_must_be_positive_and_gains_need_three_values():
+def test_smc_boundary_layer_must_be_positive_and_gains_need_one_value_per_joint():
     with pytest.raises(ValueError):
         SMCGains(lam=(1, 1, 1), ks=(1, 1, 1), ksat=(1, 1, 1), phi=(0.1, 0.0, 0.1))
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="different numbers of joints"):
         PIDGains(kp=(1.0, 1.0, 1.0, 1.0), ki=(1.0, 1.0, 1.0), kd=(1.0, 1.0, 1.0))
+    four = PIDGains(kp=(1.0,) * 4, ki=(1.0,) * 4, kd=(1.0,) * 4)              # a 4-joint arm's
+    env = gym.make("UWManip-Track-v0")
+    with pytest.raises(ValueError, match="gain kp has 4 values, but the arm has 3 joints"):
+        PID.from_env(env, four)
+    alpha5 = gym.make("UWManip-Alpha5-Track-v0")
+    assert PID.from_env(alpha5).gains == PID.gains_by_arm["reach_alpha5"]
+    with pytest.raises(ValueError, match="gain kp has 3 values, but the arm has 4 joints"):
+        PID.from_env(alpha5, PID.default_gains)
 
 
 @pytest.mark.parametrize("beta", [0.0, 1.0, -0.5, 1.5, math.nan])

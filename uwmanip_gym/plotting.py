@@ -62,8 +62,9 @@ def to_png(fig) -> bytes:
 def _joints(ev: Evaluation, env_id: str) -> int:
     """The joint count of an env's traces (3 when there are none)."""
     for e in ev.select(env_id=env_id):
-        if e.trace is not None:
-            return int(np.shape(e.trace["q"])[1])
+        for key in ("q", "q_ref", "tau"):
+            if e.trace is not None and key in e.trace:
+                return int(np.shape(e.trace[key])[1])
     return 3
 
 

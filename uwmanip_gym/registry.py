@@ -211,14 +211,14 @@ TASKS: tuple[TaskEntry, ...] = (
         "positioning of the Reach Alpha 5: a set-point move of its joints in 5 s (uwmanip_gym.arms.tasks)",
         _alpha5_positioning, "a random start and goal within the joint ranges",
         figures=(Figure("fig_alpha5_position_joint_errors.png", "plot_joint_errors"),),
-        tune=True, compare=False, kwargs={"task": "position", "robot": "alpha5"}),
+        tune=True, compare=False, hyperparams="UWManip-Position-v0", kwargs={"task": "position", "robot": "alpha5"}),
     TaskEntry(
         "UWManip-Alpha5-Track-v0", "alpha5", "track", "path",
         "tracking with the Reach Alpha 5: the jaws along an ellipse for 7 s within its 0.52 rad/s joint speeds",
         _alpha5_tracking, "a random elliptic path in its workspace",
         figures=(Figure("fig_alpha5_track_joint_errors.png", "plot_joint_errors"),
                  Figure("fig_alpha5_track_tip_path.png", "plot_tip_paths", seeded=True)),
-        tune=True, compare=False, kwargs={"task": "track", "robot": "alpha5"}),
+        tune=True, compare=False, hyperparams="UWManip-Track-v0", kwargs={"task": "track", "robot": "alpha5"}),
 )
 
 
