@@ -327,6 +327,8 @@ def _with(index: int, **changes) -> list[dict]:
     ({"clip_obs": 10.0}, r"both pipeline and the keys \['clip_obs'\]"),
     ({"normalized_obs": False}, "normalized_obs is false, but the pipeline has the normalize stage"),
     ({"encoder_only": "no"}, "encoder_only must be true or false"),
+    ({"n_joints": 9}, "n_joints must be an integer from 1 to 8"),
+    ({"n_joints": True}, "n_joints must be an integer from 1 to 8"),
 ], ids=lambda v: str(v) if not isinstance(v, dict) else "-".join(f"{k}={v[k] if v[k] is not _DROP else 'missing'}"
                                                                 for k in v))
 def test_every_field_of_the_pipeline_is_checked_at_load(tmp_path, changes, message):
@@ -336,6 +338,14 @@ def test_every_field_of_the_pipeline_is_checked_at_load(tmp_path, changes, messa
     with pytest.raises(ValueError, match=message) as err:
         AgentPolicy.load(folder, env=gym.make(TRACK))
     assert "policy.json" in str(err.value)
+
+
+def test_an_agent_loads_only_onto_the_joint_count_it_was_trained_for(tmp_path):
+    """policy.json's n_joints (absent: the paper arm's 3) is the layout the network is checked against."""
+    folder = _copy_agent(RESIDUAL, tmp_path / "agent")
+    _edit_meta(folder, n_joints=4)
+    with pytest.raises(ValueError, match="network takes inputs of size"):
+        AgentPolicy.load(folder, env=gym.make(TRACK))
 
 
 @pytest.mark.parametrize("arrays, message", [
