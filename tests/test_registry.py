@@ -77,7 +77,9 @@ def test_every_consumer_reads_the_registry():
     from uwmanip.compare import TASK_IDS
     from uwmanip_gym.envs.uwmanip_env import TASK_NAMES
 
-    assert TASK_IDS == {t.name: t.env_id for t in registry.TASKS if t.robot == "paper-arm"}
+    assert {k: v for k, v in TASK_IDS.items() if "-" not in k} == {t.name: t.env_id for t in registry.TASKS
+                                                                    if t.robot == "paper-arm"}
+    assert TASK_IDS["alpha5-track"] == "UWManip-Alpha5-Track-v0"
     assert {t.figures[0].file for t in registry.TASKS} and len({f.file for t in registry.TASKS for f in t.figures}) \
         == sum(len(t.figures) for t in registry.TASKS), "two tasks would overwrite each other's figures"
     assert TASK_NAMES == registry.task_names()
@@ -87,11 +89,11 @@ def test_every_consumer_reads_the_registry():
     sub = next(a for a in parser._actions if a.dest == "command").choices
     tasks = next(a for a in sub["compare"]._actions if a.dest == "tasks")
     envs = next(a for a in sub["train"]._actions if a.dest == "env")
-    assert list(tasks.choices) == list(registry.task_names()) and list(envs.choices) == list(registry.env_ids())
+    assert list(tasks.choices) == list(TASK_IDS) and list(envs.choices) == list(registry.env_ids())
     for entry in registry.TASKS:
         assert cli._figures(entry.env_id, 7) == [(f.file, f.function, {"seed": 7} if f.seeded else {})
                                                  for f in entry.figures]
-        assert entry.title in tasks.help or entry.robot != "paper-arm"      # compare's tasks: the paper's
+        assert entry.title in tasks.help
 
 
 def test_sweeps_take_exactly_the_registered_ids():

@@ -24,8 +24,9 @@ from uwmanip_gym import registry
 __all__ = ["DEFAULT_CONTROLLERS", "DEFAULT_TASKS", "FIGURE_SEEDS", "PAIRED_METRICS", "TASK_IDS",
            "comparison_policies", "known_policies", "paired_differences", "run_comparison", "write_comparison"]
 
-# the comparison's tasks by name (``--tasks``): the paper arm's entries of the registry
-TASK_IDS = {t.name: t.env_id for t in registry.TASKS if t.robot == "paper-arm"}
+# the comparison's tasks by name (``--tasks``): the registry's entries, the paper arm's by their task name and every
+# other robot's as "<robot>-<task>" ("alpha5-track"); the default runs those with ``compare`` (the paper's two)
+TASK_IDS = {(t.name if t.robot == "paper-arm" else f"{t.robot}-{t.name}"): t.env_id for t in registry.TASKS}
 DEFAULT_TASKS = tuple(name for name, env_id in TASK_IDS.items() if registry.task(env_id).compare)
 PAIRED_METRICS = ("joint_rmse", "task_rmse", "settling_time", "overshoot", "steady_state_error",
                   "torque_fluctuation")
@@ -58,6 +59,7 @@ def comparison_policies(env_ids: Sequence[str], names: Iterable[str] | None = No
         ValueError: an unknown name, or an env id that none of the named policies runs on (a shipped agent runs
             only on its own task).
         ImportError: an MPC controller is named and CasADi is not installed (the ``mpc`` extra).
+        ValueError: an MPC controller named with another robot's env id (NMPC's model is the paper arm's).
         agents.pretrained.MissingAgentError: a selected shipped agent's files are missing (checked here, before
             any episode runs, so that an incomplete installation never silently drops an agent).
     """
@@ -73,6 +75,11 @@ def comparison_policies(env_ids: Sequence[str], names: Iterable[str] | None = No
         from baselines.nmpc import import_casadi
 
         import_casadi()
+    paper_only = sorted(set(names or ()) & set(MPC_CONTROLLERS))     # NMPC's CasADi model is the paper arm's
+    other = [e for e in env_ids if registry.task(e).robot != "paper-arm"]
+    if paper_only and other:
+        raise ValueError(f"{paper_only} run on the paper's arm only (their CasADi model is its closed form), not on "
+                         f"{other}")
     out = {}
     for env_id in env_ids:
         wanted = DEFAULT_CONTROLLERS if names is None else names
@@ -97,8 +104,8 @@ def run_comparison(tasks: Sequence[str] = DEFAULT_TASKS, policies: Iterable[str]
     """Run the comparison and return its :class:`uwmanip_gym.evaluation.Evaluation`.
 
     Args:
-        tasks: names of TASK_IDS ("position", Table III; "track", Table IV), in the order they run (each once,
-            however often it is named).
+        tasks: names of TASK_IDS ("position", Table III; "track", Table IV; "alpha5-position", "alpha5-track"),
+            in the order they run (each once, however often it is named).
         policies: the names to compare (:func:`comparison_policies`); None for the defaults.
         seeds: the episodes of every policy and task.
         disturbance: a profile name (``uwmanip_gym.PROFILES``) or a DisturbanceConfig.
