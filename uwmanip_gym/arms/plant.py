@@ -33,23 +33,13 @@ from dataclasses import replace
 import numpy as np
 
 from uwmanip_gym.arms.model import _added_mass, chain_coefficients, spatial_inertia
-from uwmanip_gym.arms.spec import ArmSpec
+from uwmanip_gym.arms.spec import (MAX_ADDED_MASS_COEFFICIENT, MAX_DRAG_COEFFICIENT, MAX_JOINT_FRICTION,  # noqa: F401
+                                   MAX_LINEAR_DAMPING, MAX_LINK_INERTIA, MAX_LINK_MASS, MAX_PAYLOAD_MASS,
+                                   MAX_PAYLOAD_VOLUME, MAX_SKIN_FRICTION_COEFFICIENT, ArmSpec)
 from uwmanip_gym.layouts import CHAIN, field_slice, words
 from uwmanip_gym.validation import check_real, check_reals
 
 __all__ = ["PlantBasis", "scaled_spec"]
-
-# The upper bounds ArmSpec and its parts put on the values the factors scale (uwmanip_gym/arms/spec.py), so that
-# PlantBasis.coefficients refuses exactly what scaled_spec refuses (tests/test_arms_plant.py checks them).
-MAX_LINK_MASS = 1e4                  # Link.mass [kg]
-MAX_LINK_INERTIA = 1e4               # |Link.inertia| entries [kg m^2]
-MAX_ADDED_MASS_COEFFICIENT = 10.0    # Cylinder.added_mass_coefficient
-MAX_DRAG_COEFFICIENT = 100.0         # Cylinder.drag_coefficient
-MAX_SKIN_FRICTION_COEFFICIENT = 100.0  # Cylinder.skin_friction_coefficient
-MAX_LINEAR_DAMPING = 1e3             # Fluid.linear_damping [m^2/s]
-MAX_PAYLOAD_MASS = 1e4               # ArmSpec.payload_mass [kg]
-MAX_PAYLOAD_VOLUME = 10.0            # ArmSpec.payload_volume [m^3]
-MAX_JOINT_FRICTION = 1e4             # Joint.coulomb_friction [N m], Joint.viscous_friction [N m s/rad]
 
 _WORDS = words(CHAIN)
 _AT = {name: field_slice(CHAIN, name) for name in CHAIN.names}

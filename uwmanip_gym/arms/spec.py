@@ -30,6 +30,16 @@ __all__ = ["MAX_CYLINDERS", "MAX_JOINTS", "ArmSpec", "Cylinder", "Fluid", "Joint
 MAX_JOINTS = MAX_CHAIN_JOINTS        # joints of a chain the compiled kernel takes (its CHAIN record's widths)
 MAX_CYLINDERS = MAX_CHAIN_CYLINDERS  # hull cylinders of a whole arm the compiled kernel takes
 Vec3 = tuple[float, float, float]
+# the largest values of the fields that a true plant's factors scale (uwmanip_gym.arms.plant refuses the same)
+MAX_LINK_MASS = 1e4                  # Link.mass [kg]
+MAX_LINK_INERTIA = 1e4               # |Link.inertia| entries [kg m^2]
+MAX_ADDED_MASS_COEFFICIENT = 10.0    # Cylinder.added_mass_coefficient
+MAX_DRAG_COEFFICIENT = 100.0         # Cylinder.drag_coefficient
+MAX_SKIN_FRICTION_COEFFICIENT = 100.0  # Cylinder.skin_friction_coefficient
+MAX_LINEAR_DAMPING = 1e3             # Fluid.linear_damping [m^2/s]
+MAX_PAYLOAD_MASS = 1e4               # ArmSpec.payload_mass [kg]
+MAX_PAYLOAD_VOLUME = 10.0            # ArmSpec.payload_volume [m^3]
+MAX_JOINT_FRICTION = 1e4             # Joint.coulomb_friction [N m], Joint.viscous_friction [N m s/rad]
 
 
 def rpy_matrix(rpy) -> np.ndarray:
@@ -102,11 +112,13 @@ class Cylinder:
         set_(self, "center", check_reals("Cylinder.center", self.center, 3, -10.0, 10.0))
         set_(self, "axis", _unit("Cylinder.axis", self.axis))
         set_(self, "added_mass_coefficient", check_real("Cylinder.added_mass_coefficient",
-                                                        self.added_mass_coefficient, 0.0, 10.0))
-        set_(self, "drag_coefficient", check_real("Cylinder.drag_coefficient", self.drag_coefficient, 0.0, 100.0))
+                                                        self.added_mass_coefficient, 0.0, MAX_ADDED_MASS_COEFFICIENT))
+        set_(self, "drag_coefficient", check_real("Cylinder.drag_coefficient", self.drag_coefficient, 0.0,
+                                                  MAX_DRAG_COEFFICIENT))
         set_(self, "drag_factor", check_real("Cylinder.drag_factor", self.drag_factor, 0.0, 10.0))
         set_(self, "skin_friction_coefficient", check_real("Cylinder.skin_friction_coefficient",
-                                                           self.skin_friction_coefficient, 0.0, 100.0))
+                                                           self.skin_friction_coefficient, 0.0,
+                                                           MAX_SKIN_FRICTION_COEFFICIENT))
         if not isinstance(self.spin_friction, (bool, np.bool_)):
             raise TypeError(f"Cylinder.spin_friction must be a bool, got {self.spin_friction!r}")
 
@@ -142,9 +154,9 @@ class Link:
     def __post_init__(self) -> None:
         set_ = object.__setattr__
         set_(self, "name", _name("Link", self.name))
-        set_(self, "mass", check_real(f"Link {self.name!r} mass", self.mass, 0.0, 1e4))
+        set_(self, "mass", check_real(f"Link {self.name!r} mass", self.mass, 0.0, MAX_LINK_MASS))
         set_(self, "com", check_reals(f"Link {self.name!r} com", self.com, 3, -10.0, 10.0))
-        inertia = check_reals(f"Link {self.name!r} inertia", self.inertia, 6, -1e4, 1e4)
+        inertia = check_reals(f"Link {self.name!r} inertia", self.inertia, 6, -MAX_LINK_INERTIA, MAX_LINK_INERTIA)
         set_(self, "inertia", inertia)
         tensor = self.inertia_tensor
         eig = np.linalg.eigvalsh(tensor)
@@ -236,8 +248,10 @@ class Joint:
         if not (isinstance(self.velocity, float) and self.velocity == math.inf):
             set_(self, "velocity", check_real(f"{who} velocity", self.velocity, 0.0, 1e3, lo_open=True))
         set_(self, "effort", check_real(f"{who} effort", self.effort, 0.0, 1e5, lo_open=True))
-        set_(self, "coulomb_friction", check_real(f"{who} coulomb_friction", self.coulomb_friction, 0.0, 1e4))
-        set_(self, "viscous_friction", check_real(f"{who} viscous_friction", self.viscous_friction, 0.0, 1e4))
+        set_(self, "coulomb_friction", check_real(f"{who} coulomb_friction", self.coulomb_friction, 0.0,
+                                                  MAX_JOINT_FRICTION))
+        set_(self, "viscous_friction", check_real(f"{who} viscous_friction", self.viscous_friction, 0.0,
+                                                  MAX_JOINT_FRICTION))
         set_(self, "armature", check_real(f"{who} armature", self.armature, 0.0, 1e4))
 
 
@@ -259,7 +273,8 @@ class Fluid:
     def __post_init__(self) -> None:
         object.__setattr__(self, "density", check_real("Fluid.density", self.density, 0.0, 1e5))
         object.__setattr__(self, "gravity", check_real("Fluid.gravity", self.gravity, 0.0, 100.0))
-        object.__setattr__(self, "linear_damping", check_real("Fluid.linear_damping", self.linear_damping, 0.0, 1e3))
+        object.__setattr__(self, "linear_damping", check_real("Fluid.linear_damping", self.linear_damping, 0.0,
+                                                              MAX_LINEAR_DAMPING))
 
 
 @dataclass(frozen=True)
@@ -312,8 +327,9 @@ class ArmSpec:
         set_(self, "joints", joints)
         set_(self, "links", links)
         set_(self, "tip", check_reals("ArmSpec.tip", self.tip, 3, -10.0, 10.0))
-        set_(self, "payload_mass", check_real("ArmSpec.payload_mass", self.payload_mass, 0.0, 1e4))
-        set_(self, "payload_volume", check_real("ArmSpec.payload_volume", self.payload_volume, 0.0, 10.0))
+        set_(self, "payload_mass", check_real("ArmSpec.payload_mass", self.payload_mass, 0.0, MAX_PAYLOAD_MASS))
+        set_(self, "payload_volume", check_real("ArmSpec.payload_volume", self.payload_volume, 0.0,
+                                                MAX_PAYLOAD_VOLUME))
         if not isinstance(self.fluid, Fluid):
             raise TypeError(f"ArmSpec.fluid must be a Fluid, got {self.fluid!r}")
         if not isinstance(self.source, str):

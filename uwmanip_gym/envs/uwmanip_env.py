@@ -13,7 +13,6 @@ from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 
 from uwmanip_gym import _env_kernel as E
-
 from uwmanip_gym import registry
 from uwmanip_gym.disturbances import BOUNDS as DISTURBANCE_BOUNDS
 from uwmanip_gym.disturbances import DisturbanceConfig, check_plant_range, resolve_disturbance
@@ -129,7 +128,6 @@ class UWManipEnv(gym.Env):
     _ee_slice = None
     _reward_index = None
     _record_to_info = None
-
     _episode_dtype = EPISODE
     _record_dtype = STEP_RECORD
 
