@@ -264,9 +264,9 @@ def new_arm_episode(spec: ArmEpisodeSpec, seed_seq: np.random.SeedSequence, buff
     buffer[_PAYLOAD1] = draw.payload_after_event
     buffer.view(np.uint64)[_KEYS] = [draw.keys[name] for name in KEYS.names]
     config = spec.disturbance
-    ncyl = spec.nominal_model.coefficients.view(ARM_EPISODE.fields["nominal"][0])[0]["ncyl"]
+    ncyl = sum(len(link.hull) for link in spec.spec.links)
     if config.lift_coefficient > 0.0:             # strips of a cylinder start in phase (spanwise correlated)
-        phase = 2.0 * math.pi * counter_uniforms(draw.keys["vortex_phase"], int(ncyl))
+        phase = 2.0 * math.pi * counter_uniforms(draw.keys["vortex_phase"], ncyl)
         lift_phase = buffer[_LIFT_PHASE].reshape(-1, N_STRIPS)
         lift_phase[:ncyl] = phase[:, None]
     if config.wave_height > 0.0:
