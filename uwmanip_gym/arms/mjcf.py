@@ -4,29 +4,32 @@
     xml = to_mjcf(spec, fluid=False)               # air: density 0, viscosity 0 (the arm of spec.in_air())
     model = mujoco.MjModel.from_xml_string(xml)    # (benchmarks/mujoco_agreement.py; this module needs no mujoco)
 
-The document
-------------
+The document:
+
 - ``<compiler angle="radian" inertiafromgeom="false">``: angles in radians, and the geoms give no mass or inertia
   (each geom also says ``mass="0"``), so every body's inertia is its ``<inertial>``: MuJoCo's ``body_mass`` is the
   spec's link mass exactly (tests/test_arms_mujoco.py);
 - ``<option timestep integrator gravity="0 0 -g" density viscosity>``;
 - per link, nested as the chain, a ``<body name=link.name pos=origin_xyz quat=origin_rpy>`` (the quaternion of
   URDF's fixed-axis roll-pitch-yaw, Rz Ry Rx) holding
-  - a ``<joint type="hinge" axis range limited damping frictionloss actuatorfrcrange actuatorfrclimited>``
-    (damping: the viscous friction, frictionloss: the Coulomb friction; a one-sided limit writes its open side as
-    +-:data:`MJCF_INFINITY`, MuJoCo has no infinite range),
+
+  - a ``<joint type="hinge" axis range limited damping frictionloss armature actuatorfrcrange actuatorfrclimited>``
+    (damping: the viscous friction, frictionloss: the Coulomb friction, armature: the drive's reflected rotor
+    inertia, ``Joint.armature``; a one-sided limit writes its open side as +-:data:`MJCF_INFINITY`, MuJoCo has no
+    infinite range),
   - an ``<inertial pos=com mass fullinertia>`` (the last link's holds the payload too: its point mass at the tip
     merged by the parallel axis theorem),
   - per hull cylinder a ``<geom type="cylinder" size="radius half_length" pos=centre quat>`` (the quaternion turns z
     onto the cylinder's axis) with ``contype="0" conaffinity="0"`` (no contacts) and ``mass="0"``; in water also
     ``fluidshape="ellipsoid" fluidcoef=...`` (:func:`fluid_coefficients`),
   - in water, the link's buoyancy (below);
+
 - a ``<site name="tip">`` at the tool point in the last link;
 - per joint a ``<motor joint gear=effort ctrlrange="-1 1" ctrllimited="true">``: ``ctrl`` is the env's action in
   [-1, 1], the torque ``effort * ctrl``.
 
-What maps one to one
---------------------
+What maps one to one:
+
 The rigid-body arm: the frames, joint axes, masses, centres of mass and inertia tensors (MuJoCo diagonalises
 ``fullinertia`` into principal axes, exact to rounding), the payload, gravity, the torque limits and the action's
 scale. So in air MuJoCo's mass matrix and bias force (``qfrc_bias`` = C qd + G) are :class:`SerialArmModel`'s to
@@ -36,8 +39,8 @@ far below either's own truncation error (benchmarks/mujoco_agreement.py).
 Viscous joint friction is MuJoCo's joint ``damping`` exactly (explicit in ``RK4``; MuJoCo's ``Euler`` integrates it
 implicitly).
 
-What differs
-------------
+What differs:
+
 - **Coulomb friction**: ``frictionloss`` is a soft constraint of MuJoCo's solver (regularised by ``solreffriction``,
   solved per RK4 stage), not the env's exact stick-slip law (docs/model.md 12.1): a joint at rest creeps under a
   torque below its friction (the Alpha 5's axis D, 6.58 N m of friction, held at rest against 3 N m beyond its

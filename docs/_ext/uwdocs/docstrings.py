@@ -23,8 +23,6 @@ __all__ = ["PREFORMATTED", "process_docstring", "rewrite"]
 PREFORMATTED: dict[str, str] = {
     "uwmanip_gym.arms.urdf.from_urdf": "the 'Overrides (...):' block is not a Google section (napoleon leaves it as "
                                        "an indented paragraph)",
-    "uwmanip_gym.arms.mjcf": "the module docstring has a reST section title ('The document' over dashes) and "
-                             "nested Markdown lists whose continuation lines are indented past their text",
 }
 
 _TABLE_RULE = re.compile(r"^\s*\|?\s*:?-{3,}:?\s*(\|\s*:?-{3,}:?\s*)*\|?\s*$")
