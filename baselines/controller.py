@@ -82,6 +82,10 @@ class Controller:
         if isinstance(model, ArmModel):
             return cls.default_gains
         name = model.spec.name
+        per_joint = any(isinstance(getattr(cls.default_gains, f.name), tuple)
+                        for f in dataclasses.fields(cls.default_gains))
+        if name not in cls.gains_by_arm and not per_joint:
+            return cls.default_gains                 # gains of no joint in particular (NMPC's weights) fit any arm
         if name not in cls.gains_by_arm:
             raise ValueError(f"{cls.name} has no tuned gains for the arm {name!r} (tuned: paper_arm, "
                              f"{', '.join(sorted(cls.gains_by_arm))}); pass gains")

@@ -20,7 +20,9 @@ NLP's functions compiled to C once per machine (docs/controllers.md).
   smoothing for the solver: |x| is replaced by sqrt(x^2 + eps^2) in the quadratic drag and skin friction
   (eps = ``smoothing``, 1e-3 m/s: the derivative of |x| is undefined at rest; the difference is at most that of
   a linear damping of Cd rho r eps per length, about 4% of the model's own linear damping). ``smoothing=0``
-  gives the exact model (tests/test_nmpc.py compares it with ArmModel to 1e-9).
+  gives the exact model (tests/test_nmpc.py compares it with ArmModel to 1e-9). Any other arm's model (a
+  SerialArmModel) is :class:`baselines.symbolic_chain.SymbolicChain`, the chain kernel's recursion written
+  symbolically (with the joints' friction, its sign smoothed alike).
 * The reference over the horizon: the observation holds q_d, qd_d and qdd_d at the current time only, so the
   controller extrapolates it with constant acceleration, q_d(t + s) = q_d + qd_d s + qdd_d s^2 / 2. That is
   exact for set-points and, for the paper's path (omega = 0.1 rad/s), off by O(jerk s^3) ~ 1e-6 rad over 0.3 s.
@@ -58,7 +60,7 @@ from pathlib import Path
 import numpy as np
 
 from baselines.controller import Controller, validate_gains
-from baselines.ctc import CTC_GAINS
+from baselines.ctc import CTC
 from baselines.tsmc_dob import DisturbanceObserver
 from uwmanip_gym import ArmModel
 from uwmanip_gym import _kernels as K
@@ -68,6 +70,11 @@ __all__ = ["NMPC", "NMPCDOB", "NMPCGains", "SymbolicArm", "import_casadi"]
 
 SUCCESS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 N_PARAMS = 22                               # x0 (6), q_d, qd_d, qdd_d (9), d_hat (3), the four cost weights
+
+
+def n_params(n_joints: int) -> int:
+    """The NLP's parameters for n joints: x0 (2n), q_d, qd_d, qdd_d (3n), d_hat (n), the four cost weights."""
+    return 6 * n_joints + 4
 CFLAGS = ("-O1", "-fPIC", "-shared")         # -O1: most of -O2's speed at half its compile time
 
 
@@ -97,13 +104,14 @@ class SymbolicArm:
 
     def __init__(self, model: ArmModel, smoothing: float = 0.0):
         if not isinstance(model, ArmModel):
-            raise TypeError(f"model must be an ArmModel (the paper arm's closed form; NMPC on the CasADi model of any "
-                            f"ArmSpec is not built yet), got {type(model).__name__}")
+            raise TypeError(f"model must be an ArmModel (the paper arm's closed form; any arm's SerialArmModel: "
+                            f"baselines.symbolic_chain.SymbolicChain), got {type(model).__name__}")
         if not (math.isfinite(smoothing) and smoothing >= 0):
             raise ValueError(f"smoothing must be finite and >= 0, got {smoothing!r}")
         self.ca = import_casadi()
         self.c = np.asarray(model.coefficients, dtype=float)
         self.eps2 = float(smoothing) ** 2
+        self.n_joints = 3
 
     def _abs(self, x):
         ca = self.ca
@@ -287,13 +295,19 @@ class _Problem:
     i.e. Gauss-Newton: the curvature of the dynamics is left out, which costs a few iterations near large steps
     and saves the second derivatives of the drag integrals, most of the work of an exact Hessian."""
 
-    def __init__(self, model: ArmModel, limits: np.ndarray, g: NMPCGains):
+    def __init__(self, model, limits: np.ndarray, g: NMPCGains):
         ca = import_casadi()
-        arm = SymbolicArm(model, g.smoothing)
+        if isinstance(model, ArmModel):
+            arm = SymbolicArm(model, g.smoothing)
+        else:                                    # any arm: the chain kernel's recursion, symbolically
+            from baselines.symbolic_chain import SymbolicChain
+
+            arm = SymbolicChain(model, g.smoothing)
+        nj = arm.n_joints
         N, h = g.intervals, g.interval
         lim = np.asarray(limits, dtype=float)
-        x, u, d = ca.SX.sym("x", 6), ca.SX.sym("u", 3), ca.SX.sym("d", 3)
-        ode = ca.Function("ode", [x, u, d], [ca.vertcat(x[3:], arm.forward_dynamics(x[:3], x[3:], u + d))])
+        x, u, d = ca.SX.sym("x", 2 * nj), ca.SX.sym("u", nj), ca.SX.sym("d", nj)
+        ode = ca.Function("ode", [x, u, d], [ca.vertcat(x[nj:], arm.forward_dynamics(x[:nj], x[nj:], u + d))])
         xs, hs = x, h / g.substeps
         for _ in range(g.substeps):
             k1 = ode(xs, u, d)
@@ -302,14 +316,15 @@ class _Problem:
             k4 = ode(xs + hs * k3, u, d)
             xs = xs + hs / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
         step = ca.Function("step", [x, u, d], [xs])
-        qr, qdr, qddr = ca.SX.sym("qr", 3), ca.SX.sym("qdr", 3), ca.SX.sym("qddr", 3)
+        qr, qdr, qddr = ca.SX.sym("qr", nj), ca.SX.sym("qdr", nj), ca.SX.sym("qddr", nj)
         feedforward = ca.Function("feedforward", [qr, qdr, qddr, d],
                                   [ca.mtimes(arm.mass_matrix(qr), qddr) + arm.bias_torque(qr, qdr) - d])
 
-        W, p = ca.MX.sym("w", 9, N), ca.MX.sym("p", N_PARAMS)
-        x0, q0r, qd0r, qdd0r, dh = p[0:6], p[6:9], p[9:12], p[12:15], p[15:18]
-        w_q, w_qd, w_tau, w_end = p[18], p[19], p[20], p[21]        # weights: parameters, not compiled in
-        U, X = W[:3, :], W[3:, :]
+        W, p = ca.MX.sym("w", 3 * nj, N), ca.MX.sym("p", n_params(nj))
+        x0, q0r, qd0r, qdd0r = p[0:2 * nj], p[2 * nj:3 * nj], p[3 * nj:4 * nj], p[4 * nj:5 * nj]
+        dh = p[5 * nj:6 * nj]
+        w_q, w_qd, w_tau, w_end = p[6 * nj], p[6 * nj + 1], p[6 * nj + 2], p[6 * nj + 3]   # weights: not compiled in
+        U, X = W[:nj, :], W[nj:, :]
         D = ca.repmat(dh, 1, N)
         cons = step.map(N)(ca.horzcat(x0, X[:, :-1]), U, D) - X
 
@@ -322,16 +337,16 @@ class _Problem:
         q_u, qd_u = reference(t_u)
         tau_ff = feedforward.map(N)(q_u, qd_u, ca.repmat(qdd0r, 1, N), D)
         q_x, qd_x = reference(t_u + h)
-        state_cost = ca.sum1(w_q * (X[:3, :] - q_x) ** 2 + w_qd * (X[3:, :] - qd_x) ** 2)
+        state_cost = ca.sum1(w_q * (X[:nj, :] - q_x) ** 2 + w_qd * (X[nj:, :] - qd_x) ** 2)
         cost = (w_tau * ca.sumsqr((U - tau_ff) / ca.repmat(lim, 1, N))
                 + ca.sum2(state_cost[:, :-1]) + w_end * state_cost[:, -1])
         w = ca.vec(W)
         nlp = {"x": w, "p": p, "f": cost, "g": ca.vec(cons)}
 
         # the cost's Hessian in w: diagonal, constant for given weights
-        blocks = [ca.vertcat(ca.repmat(2.0 * w_tau, 3, 1) / lim ** 2, ca.repmat(2.0 * w_q * s, 3, 1),
-                             ca.repmat(2.0 * w_qd * s, 3, 1)) for s in [1.0] * (N - 1) + [w_end]]
-        lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", 6 * N)
+        blocks = [ca.vertcat(ca.repmat(2.0 * w_tau, nj, 1) / lim ** 2, ca.repmat(2.0 * w_q * s, nj, 1),
+                             ca.repmat(2.0 * w_qd * s, nj, 1)) for s in [1.0] * (N - 1) + [w_end]]
+        lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", 2 * nj * N)
         hess_lag = ca.Function("nlp_hess_l", [w, p, lam_f, lam_g], [lam_f * ca.diag(ca.vertcat(*blocks))],
                                ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
         ipopt = {"print_level": 0, "sb": "yes", "max_iter": int(g.max_iter), "tol": float(g.tol),
@@ -348,10 +363,10 @@ class _Problem:
         else:
             self.cold = ca.nlpsol("nmpc_cold", "ipopt", nlp, {**cold, "expand": True})
             self.warm = ca.nlpsol("nmpc_warm", "ipopt", nlp, {**warm, "expand": True})
-        self.N, self.h = N, h
-        self.nw, self.ng = 9 * N, 6 * N
-        lb = np.full((N, 9), -np.inf)
-        lb[:, :3] = -lim
+        self.N, self.h, self.n_joints = N, h, nj
+        self.nw, self.ng = 3 * nj * N, 2 * nj * N
+        lb = np.full((N, 3 * nj), -np.inf)
+        lb[:, :nj] = -lim
         self.lbw, self.ubw = lb.ravel(), -lb.ravel()
         self.zeros_g = np.zeros(self.ng)
 
@@ -487,7 +502,7 @@ def _compiled_solvers(ca, solver, options: dict[str, dict]) -> tuple[str, dict] 
     return None
 
 
-def _problem(model: ArmModel, limits: np.ndarray, g: NMPCGains) -> _Problem:
+def _problem(model, limits: np.ndarray, g: NMPCGains) -> _Problem:
     # the weights are parameters of the NLP: settings that differ only in them share one problem
     g = dataclasses.replace(g, q_weight=1.0, qd_weight=1.0, torque_weight=1.0, terminal_weight=1.0, alpha=1.0)
     key = (model.coefficients.tobytes(), np.asarray(limits, dtype=float).tobytes(), g)
@@ -541,11 +556,11 @@ class NMPC(Controller):
             self._w = np.zeros((n, pb.nw))               # last successful solution of each row
             self._lam_w = np.zeros((n, pb.nw))           # and its multipliers
             self._lam_g = np.zeros((n, pb.ng))
-            self._x0 = np.zeros((n, 6))                  # the state it started from
+            self._x0 = np.zeros((n, 2 * pb.n_joints))    # the state it started from
             self._elapsed = np.full(n, np.inf)           # time since it was computed [s]; inf: no plan
             self.solver_failures = np.zeros(n, dtype=np.int64)
             self.last_failed = np.zeros(n, dtype=bool)
-            self._dob = DisturbanceObserver(self.gains.alpha, self.dt) if self.observer else None
+            self._dob = DisturbanceObserver(self.gains.alpha, self.dt, self.n_joints) if self.observer else None
         self._elapsed[rows] = np.inf
         self.solver_failures[rows] = 0
         self.last_failed[rows] = False
@@ -554,31 +569,32 @@ class NMPC(Controller):
 
     @property
     def last_plan(self) -> np.ndarray:
-        """Each row's torques [N m] over the horizon of its last successful solve, shape (N, intervals, 3)."""
+        """Each row's torques [N m] over the horizon of its last successful solve, shape (N, intervals, n)."""
+        nj = self.n_joints
         if self._w is None:
-            return np.zeros((0, self._problem.N, 3))
-        return self._w.reshape(self._n, self._problem.N, 9)[:, :, :3].copy()
+            return np.zeros((0, self._problem.N, nj))
+        return self._w.reshape(self._n, self._problem.N, 3 * nj)[:, :, :nj].copy()
 
     # ---- the warm start ---------------------------------------------------------------------------------------
     def _shifted(self, i: int, s: float):
         """Row i's last solution shifted by s [s] as an initial guess: the states interpolated in time, the
         torques and multipliers those of the interval that contains the new time (the last one held)."""
         pb = self._problem
-        N, h = pb.N, pb.h
-        w = self._w[i].reshape(N, 9)
-        nodes = np.vstack([self._x0[i], w[:, 3:]])          # x at times 0, h, ..., N h
+        N, h, nj = pb.N, pb.h, pb.n_joints
+        w = self._w[i].reshape(N, 3 * nj)
+        nodes = np.vstack([self._x0[i], w[:, nj:]])         # x at times 0, h, ..., N h
         t_new = np.arange(1, N + 1) * h + s
-        x_new = np.stack([np.interp(t_new, np.arange(N + 1) * h, nodes[:, j]) for j in range(6)], axis=1)
+        x_new = np.stack([np.interp(t_new, np.arange(N + 1) * h, nodes[:, j]) for j in range(2 * nj)], axis=1)
         k = np.minimum(((np.arange(N) * h + s) / h + 1e-9).astype(int), N - 1)
-        guess = np.concatenate([w[k, :3], x_new], axis=1).ravel()
-        lam_w = self._lam_w[i].reshape(N, 9)[k].ravel()
-        lam_g = self._lam_g[i].reshape(N, 6)[k].ravel()
+        guess = np.concatenate([w[k, :nj], x_new], axis=1).ravel()
+        lam_w = self._lam_w[i].reshape(N, 3 * nj)[k].ravel()
+        lam_g = self._lam_g[i].reshape(N, 2 * nj)[k].ravel()
         return guess, lam_w, lam_g
 
     # ---- the control law --------------------------------------------------------------------------------------
     def _ctc_torque(self, parts, M, n, d_hat) -> np.ndarray:
-        """The last fallback: CTC's (CTC+DOB's) torque with its frozen gains, clipped to the limits."""
-        g = CTC_GAINS
+        """The last fallback: CTC's (CTC+DOB's) torque with its frozen gains for the arm, clipped to the limits."""
+        g = CTC.gains_for(self.model)
         acc = (parts["qdd_ref"] + np.asarray(g.kd) * (parts["qd_ref"] - parts["qd"])
                + np.asarray(g.kp) * (parts["q_ref"] - parts["q"]))
         tau = np.einsum("nij,nj->ni", M, acc) + n - d_hat
@@ -586,7 +602,7 @@ class NMPC(Controller):
 
     def torque(self, parts):
         q, qd = parts["q"], parts["qd"]
-        M = self.model.mass_matrix(q).reshape(-1, 3, 3)
+        M = self.model.mass_matrix(q).reshape(-1, self.n_joints, self.n_joints)
         n = self.model.bias_torque(q, qd)
         d_hat = self._dob.update(M, n, qd) if self.observer else np.zeros_like(q)
         fallback = self._ctc_torque(parts, M, n, d_hat)
@@ -629,13 +645,14 @@ class NMPC(Controller):
             self._lam_g[i] = np.asarray(sol["lam_g"], dtype=float).ravel()
             self._x0[i] = x0
             self._elapsed[i] = 0.0
-            return np.clip(w[:3], -self.torque_limits, self.torque_limits)
+            return np.clip(w[:self.n_joints], -self.torque_limits, self.torque_limits)
         self.solver_failures[i] += 1
         self.n_solver_failures += 1
         if warm:                                     # the last plan's torque for the current interval
             self._elapsed[i] = s
             k = min(int(s / pb.h + 1e-9), pb.N - 1)
-            return np.clip(self._w[i, 9 * k:9 * k + 3], -self.torque_limits, self.torque_limits)
+            nj = pb.n_joints
+            return np.clip(self._w[i, 3 * nj * k:3 * nj * k + nj], -self.torque_limits, self.torque_limits)
         self._elapsed[i] = np.inf
         return fallback
 
@@ -653,5 +670,5 @@ class NMPCDOB(NMPC):
 
     @property
     def disturbance_estimate(self) -> np.ndarray:
-        """The observer's current estimate d_hat of the lumped disturbance [N m], shape (N, 3)."""
+        """The observer's current estimate d_hat of the lumped disturbance [N m], shape (N, n)."""
         return self._dob.estimate

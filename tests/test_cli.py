@@ -121,9 +121,8 @@ def test_compare_single_task_and_no_figures(tmp_path, capsys):
     assert "TSMC+DOB" in capsys.readouterr().out
 
 
-def test_compare_runs_the_controllers_on_the_alpha5_ids_and_refuses_nmpc_there(tmp_path, capsys):
-    """`--tasks alpha5-track`: the controllers tuned for the Alpha 5 on its ids, with its figures; NMPC (the paper
-    arm's CasADi model) is refused before anything runs."""
+def test_compare_runs_the_controllers_on_the_alpha5_ids(tmp_path, capsys):
+    """`--tasks alpha5-track`: the controllers tuned for the Alpha 5 on its ids, with its figures."""
     code = cli.main(["compare", "--seeds", "2", "--tasks", "alpha5-track", "--no-progress", "--out",
                      str(tmp_path / "a5")])
     assert code == 0
@@ -132,11 +131,6 @@ def test_compare_runs_the_controllers_on_the_alpha5_ids_and_refuses_nmpc_there(t
     assert {e["policy"] for e in data["episodes"]} == set(compare.DEFAULT_CONTROLLERS)
     assert sorted(p.name for p in (tmp_path / "a5").glob("*.png")) == ["fig_alpha5_track_joint_errors.png",
                                                                        "fig_alpha5_track_tip_path.png"]
-    capsys.readouterr()
-    code = cli.main(["compare", "--seeds", "1", "--tasks", "alpha5-track", "--policies", "NMPC", "--out",
-                     str(tmp_path / "n"), "--no-progress"])
-    assert code == 2 and "paper's arm only" in capsys.readouterr().err
-    assert not (tmp_path / "n").exists()
 
 
 def test_help_exits_zero_with_usage(capsys):

@@ -61,6 +61,39 @@ def test_symbolic_model_equals_arm_model(params):
         np.testing.assert_allclose(np.array(smooth["bias"](q, qd)).ravel(), n, rtol=0, atol=1e-4)
 
 
+@pytest.mark.parametrize("spec", ["alpha5", "alpha5-profile-payload", "paper-arm-spec", "rich"])
+def test_symbolic_chain_equals_the_chain_kernel(spec):
+    """NMPC's model of any arm (baselines.symbolic_chain) is SerialArmModel's to rounding: M, the bias torque with
+    joint friction and the drives' armature, the forward dynamics; with smoothing, the bias stays close."""
+    from arm_fixtures import rich_spec
+
+    from baselines.symbolic_chain import SymbolicChain
+    from uwmanip_gym.arms import SerialArmModel, alpha5, paper_arm
+
+    arm = {"alpha5": alpha5, "alpha5-profile-payload": lambda: alpha5(0.3, 1e-4, friction="profile"),
+           "paper-arm-spec": paper_arm, "rich": rich_spec}[spec]()
+    model = SerialArmModel(arm)
+    exact = SymbolicChain(model, smoothing=0.0).functions()
+    smooth = SymbolicChain(model, smoothing=1e-3).functions()
+    n = model.n_joints
+    rng = np.random.default_rng(1)
+    for k in range(60):
+        q = rng.uniform(-2, 2, n)
+        qd = rng.uniform(-2, 2, n) * (0.0 if k % 10 == 0 else 1.0)
+        tau = rng.uniform(-5, 5, n)
+        M = model.mass_matrix(q)
+        np.testing.assert_allclose(np.array(exact["mass"](q)), M, rtol=0, atol=1e-12 * np.abs(M).max())
+        b = model.bias_torque(q, qd)
+        np.testing.assert_allclose(np.array(exact["bias"](q, qd)).ravel(), b, rtol=1e-12, atol=1e-12)
+        a = model.forward_dynamics(q, qd, tau)
+        np.testing.assert_allclose(np.array(exact["forward"](q, qd, tau)).ravel(), a, rtol=1e-10, atol=1e-10)
+        if k % 10:                              # away from rest, the smoothed sign and |x| are close
+            np.testing.assert_allclose(np.array(smooth["bias"](q, qd)).ravel(), b, rtol=0,
+                                       atol=1e-2 * (1.0 + np.abs(b).max()))
+    with pytest.raises(TypeError, match="SerialArmModel"):
+        SymbolicChain(ArmModel())
+
+
 def test_symbolic_model_rejects_bad_arguments():
     with pytest.raises(TypeError, match="ArmModel"):
         SymbolicArm(ArmParams())

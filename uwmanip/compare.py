@@ -59,7 +59,6 @@ def comparison_policies(env_ids: Sequence[str], names: Iterable[str] | None = No
         ValueError: an unknown name, or an env id that none of the named policies runs on (a shipped agent runs
             only on its own task).
         ImportError: an MPC controller is named and CasADi is not installed (the ``mpc`` extra).
-        ValueError: an MPC controller named with another robot's env id (NMPC's model is the paper arm's).
         agents.pretrained.MissingAgentError: a selected shipped agent's files are missing (checked here, before
             any episode runs, so that an incomplete installation never silently drops an agent).
     """
@@ -75,11 +74,6 @@ def comparison_policies(env_ids: Sequence[str], names: Iterable[str] | None = No
         from baselines.nmpc import import_casadi
 
         import_casadi()
-    paper_only = sorted(set(names or ()) & set(MPC_CONTROLLERS))     # NMPC's CasADi model is the paper arm's
-    other = [e for e in env_ids if registry.task(e).robot != "paper-arm"]
-    if paper_only and other:
-        raise ValueError(f"{paper_only} run on the paper's arm only (their CasADi model is its closed form), not on "
-                         f"{other}")
     out = {}
     for env_id in env_ids:
         wanted = DEFAULT_CONTROLLERS if names is None else names
