@@ -491,3 +491,27 @@ def test_interrupted_sweep_resumes_without_rerunning_and_reports_a_failed_trial(
     assert [t.status for t in again.trials] == ["completed", "completed", "failed", "completed"]
     assert "no_such_argument" in {t.trial.key: t for t in again.trials}["broken__Track__paper__s0"].error
     assert {k: (out / "trials" / k / "trial.json").read_bytes() for k in folders} == folders
+
+
+def test_a_sweeps_disturbances_are_scaled_to_another_robots_arm():
+    """A sweep's disturbance points are in the paper arm's magnitudes (the named profiles and grids of them): an
+    Alpha 5 trial evaluates them scaled to its arm, as its env scales a profile given by name (and as its agents
+    train), the paper arm's trial as they are."""
+    from agents.sweep.spec import load_spec
+    from agents.sweep.trial import robot_disturbance
+    from uwmanip_gym import PROFILES
+    from uwmanip_gym.arm_episode import arm_disturbance
+    from uwmanip_gym.arms import alpha5
+
+    spec = load_spec({"name": "scaled", "env_ids": ["UWManip-Track-v0", "UWManip-Alpha5-Track-v0"],
+                      "disturbances": ["paper"], "policies": [{"controller": "PID"}],
+                      "eval_seeds": [0, 1]})
+    trials = {t.env_id: t for t in spec.trials()}
+    paper = trials["UWManip-Track-v0"]
+    arm = trials["UWManip-Alpha5-Track-v0"]
+    assert robot_disturbance(paper, paper.disturbances[0].config) == PROFILES["paper"]
+    scaled = robot_disturbance(arm, arm.disturbances[0].config)
+    assert scaled == arm_disturbance(PROFILES["paper"], alpha5()) != PROFILES["paper"]
+    import gymnasium as gym
+
+    assert gym.make("UWManip-Alpha5-Track-v0", disturbance="paper").unwrapped.disturbance == scaled

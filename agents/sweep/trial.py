@@ -77,6 +77,21 @@ def _policy_factory(trial: TrialSpec, model: Path | None):
     return lambda env: AgentPolicy.load(model, env=env)
 
 
+def robot_disturbance(trial: TrialSpec, config):
+    """A sweep's disturbance (a DisturbanceConfig in the paper arm's magnitudes: a named profile, or a grid point
+    of one) for the trial's env: for another robot's env id scaled to its arm, as the env scales a profile it is
+    given by name (uwmanip_gym.arm_episode.arm_disturbance); the paper arm's env takes it as it is."""
+    from uwmanip_gym import registry
+
+    entry = registry.task(trial.env_id)
+    if entry.robot == "paper-arm":
+        return config
+    from uwmanip_gym.arm_episode import arm_disturbance
+
+    arm = trial.env_kwargs.get("arm") or registry.robot(entry.robot).params()
+    return arm_disturbance(config, arm)
+
+
 def _train(trial: TrialSpec, work: Path, folder: Path, on_evaluation) -> tuple[Path, list[dict]]:
     """Train the trial's agent in work/; copy its run (without checkpoint/) to folder/model."""
     from agents.train import train
@@ -128,8 +143,8 @@ def execute_trial(trial: TrialSpec, folder: str | Path, node_id: str = "local", 
         episodes = []
         for point in trial.disturbances:
             ev = evaluate({trial.policy: factory}, trial.env_id, trial.eval_seeds,
-                          env_kwargs={**trial.env_kwargs, "disturbance": point.config}, keep_traces=False,
-                          progress=False)
+                          env_kwargs={**trial.env_kwargs, "disturbance": robot_disturbance(trial, point.config)},
+                          keep_traces=False, progress=False)
             for e in ev.episodes:
                 episodes.append({"disturbance": point.label, "grid": point.grid, "grid_value": point.value,
                                  "eval_seed": e.seed, **{m: e.metrics[m] for m in METRICS}})
