@@ -61,6 +61,7 @@ import numpy as np
 
 from baselines.controller import Controller, validate_gains
 from baselines.ctc import CTC
+from baselines.symbolic_chain import SymbolicChain
 from baselines.tsmc_dob import DisturbanceObserver
 from uwmanip_gym import ArmModel
 from uwmanip_gym import _kernels as K
@@ -70,12 +71,12 @@ __all__ = ["NMPC", "NMPCDOB", "NMPCGains", "SymbolicArm", "import_casadi"]
 
 SUCCESS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 N_PARAMS = 22                               # x0 (6), q_d, qd_d, qdd_d (9), d_hat (3), the four cost weights
+CFLAGS = ("-O1", "-fPIC", "-shared")         # -O1: most of -O2's speed at half its compile time
 
 
 def n_params(n_joints: int) -> int:
     """The NLP's parameters for n joints: x0 (2n), q_d, qd_d, qdd_d (3n), d_hat (n), the four cost weights."""
     return 6 * n_joints + 4
-CFLAGS = ("-O1", "-fPIC", "-shared")         # -O1: most of -O2's speed at half its compile time
 
 
 def import_casadi():
@@ -297,12 +298,8 @@ class _Problem:
 
     def __init__(self, model, limits: np.ndarray, g: NMPCGains):
         ca = import_casadi()
-        if isinstance(model, ArmModel):
-            arm = SymbolicArm(model, g.smoothing)
-        else:                                    # any arm: the chain kernel's recursion, symbolically
-            from baselines.symbolic_chain import SymbolicChain
-
-            arm = SymbolicChain(model, g.smoothing)
+        # the paper arm's closed form, or any arm's chain kernel recursion, symbolically
+        arm = SymbolicArm(model, g.smoothing) if isinstance(model, ArmModel) else SymbolicChain(model, g.smoothing)
         nj = arm.n_joints
         N, h = g.intervals, g.interval
         lim = np.asarray(limits, dtype=float)

@@ -39,13 +39,15 @@ class SymbolicChain:
     """
 
     def __init__(self, model: SerialArmModel, smoothing: float = 0.0):
-        from baselines.nmpc import import_casadi
-
         if not isinstance(model, SerialArmModel):
             raise TypeError(f"model must be a SerialArmModel, got {type(model).__name__}")
         if not (math.isfinite(smoothing) and smoothing >= 0):
             raise ValueError(f"smoothing must be finite and >= 0, got {smoothing!r}")
-        self.ca = import_casadi()
+        try:
+            import casadi
+        except ImportError as exc:                   # pragma: no cover - depends on the installation
+            raise ImportError("the symbolic model needs CasADi: pip install 'uwmanip-gym[mpc]'") from exc
+        self.ca = casadi
         self.c = np.asarray(model.coefficients).view(CHAIN)[0]
         self.n_joints = int(self.c["n"])
         self.eps2 = float(smoothing) ** 2
